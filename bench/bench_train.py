@@ -4,8 +4,12 @@
 Both are measured in the same run on the same scene and number of
 instances: (a) raw ``mujoco.rollout`` stepping (4 physics steps per control
 step, no policy, no Python per-step work), (b) the environment's rollout
-phase with the policy, (c) the whole training iteration. Prints env-steps/s
-and the ratios; the README records them.
+phase with the policy, (c) the whole training iteration under four update
+settings (the method's fp32 update on one thread; bf16 autocast for the
+autoencoder; two update threads; fewer autoencoder epochs). Prints
+env-steps/s and the ratios, then the ceiling the networks themselves set:
+multiply-adds per sample of one update at the GEMM rate measured on this
+CPU, against physics core-time per sample. The README records them.
 
     python bench/bench_train.py [--num-envs 64] [--iterations 3] [--dataset data/m3imic_dataset]
 """
@@ -27,13 +31,14 @@ def main() -> None:
     ap.add_argument("--iterations", type=int, default=3)
     ap.add_argument("--dataset", default="data/m3imic_dataset")
     ap.add_argument("--clips", default="amp_WalkandRun_*")
-    ap.add_argument("--ae-epochs", type=int, default=5)
+    ap.add_argument("--ae-epochs", type=int, default=2, help="autoencoder epochs of the last, reduced setting")
     a = ap.parse_args()
     torch.set_num_threads(1)
 
     from m3imic_core import robot
     from m3imic_train.config import TrainConfig
     from m3imic_train.physics import MujocoRolloutBackend
+    from m3imic_train.algorithm import bf16_is_fast
     from m3imic_train.train import M3imicRunner, build
 
     N = a.num_envs
@@ -51,29 +56,77 @@ def main() -> None:
     # (b, c) the training loop
     cfg = TrainConfig(dataset=a.dataset, clips=[a.clips], run_dir="/tmp/bench_train_run")
     cfg.env.num_envs = N
-    cfg.ppo.ae_epochs = a.ae_epochs
     env, lib = build(cfg)
     runner = M3imicRunner(env, cfg, None)
+    alg = runner.alg
     runner.learn(1)  # warm-up
     T = cfg.ppo.num_steps_per_env
     obs = env.get_observations()
     t = time.perf_counter()
     with torch.inference_mode():
         for _ in range(T):
-            obs, *_ = env.step(runner.alg.act(obs))
+            obs, *_ = env.step(alg.act(obs))
     rollout = N * T / (time.perf_counter() - t)
-    runner.alg.storage.clear()
-    runner.alg.transition.clear()
-    t = time.perf_counter()
-    runner.learn(a.iterations)
-    full = N * T * a.iterations / (time.perf_counter() - t)
+    alg.storage.clear()
+    alg.transition.clear()
+
+    # the same loop under each update setting, side by side (same env, same weights)
+    settings = [  # label, autoencoder epochs, bf16 autoencoder, update threads
+        ("method: AE 5 epochs, fp32, 1 thread", 5, False, 1),
+        ("AE 5 epochs, bf16 AE, 1 thread", 5, True, 1),
+        ("AE 5 epochs, bf16 AE, 2 threads", 5, True, 2),
+        (f"AE {a.ae_epochs} epochs, bf16 AE, 2 threads", a.ae_epochs, True, 2),
+    ]
+    full = {}
+    for label, epochs, bf16, threads in settings:
+        alg.ae_epochs, alg.ae_mixed_precision, alg.update_threads = epochs, bf16 and bf16_is_fast("cpu"), threads
+        t = time.perf_counter()
+        runner.learn(a.iterations)
+        full[label] = N * T * a.iterations / (time.perf_counter() - t)
     env.close()
 
+    # the floor the networks set: multiply-adds per sample of one update, at the GEMM rate measured here
+    macs_ppo, macs_ae = update_macs(alg, cfg.ppo.num_learning_epochs, 5)
+    gflops = {dt: gemm_gflops(dt) for dt in (torch.float32, torch.bfloat16)}
+    core_ms_physics = 2 * 1e3 / raw  # physics ran on 2 threads
+    core_ms_update = 2 * macs_ppo / gflops[torch.float32] / 1e6 + 2 * macs_ae / gflops[torch.bfloat16] / 1e6
+    ceiling = core_ms_physics / (core_ms_physics + core_ms_update)
+
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}")
-    print(f"envs: {N}, steps/iteration: {N * T}, autoencoder epochs: {a.ae_epochs}")
+    print(f"envs: {N}, steps/iteration: {N * T}, PPO {cfg.ppo.num_learning_epochs} epochs x {cfg.ppo.num_mini_batches} mini-batches")
     print(f"raw physics (mujoco.rollout, 2 threads) : {raw:8.0f} env-steps/s   1.00")
     print(f"env rollout with policy                 : {rollout:8.0f} env-steps/s   {rollout / raw:.2f}")
-    print(f"full training loop (rollout + update)   : {full:8.0f} env-steps/s   {full / raw:.2f}")
+    for label, v in full.items():
+        print(f"full loop, {label:38s}: {v:8.0f} env-steps/s   {v / raw:.2f}")
+    print(f"GEMM rate (384x1260 @ 1260x512, 1 thread): fp32 {gflops[torch.float32]:.0f} GFLOP/s, "
+          f"bf16 {gflops[torch.bfloat16]:.0f} GFLOP/s")
+    print(f"update work per sample: PPO {macs_ppo / 1e6:.1f} M multiply-adds, autoencoder (5 epochs) {macs_ae / 1e6:.1f} M")
+    print(f"core-ms per sample: physics {core_ms_physics:.3f}, update at the GEMM rate {core_ms_update:.3f} "
+          f"-> ceiling of the full loop with the method's epochs: {ceiling:.2f} of raw physics")
+
+
+def linear_macs(module: torch.nn.Module) -> int:
+    return sum(m.in_features * m.out_features for m in module.modules() if isinstance(m, torch.nn.Linear))
+
+
+def update_macs(alg, ppo_epochs: int, ae_epochs: int) -> tuple[float, float]:
+    """Multiply-adds per sample: PPO (actor + critic forward and backward = 3x forward, every epoch) and
+    the autoencoder loss (3 encoders, 3 decoders, 2 more robot decodes for consistency; x3 for backward)."""
+    ae = alg.ae
+    ppo = 3 * (linear_macs(alg.actor.mlp) + linear_macs(alg.critic.mlp)) * ppo_epochs
+    enc = sum(linear_macs(e) for e in ae.encoders.values())
+    dec = sum(linear_macs(d) for d in ae.decoders.values()) + 2 * linear_macs(ae.decoders["robot"])
+    return float(ppo), float(3 * (enc + dec) * ae_epochs)
+
+
+def gemm_gflops(dtype: torch.dtype, reps: int = 200) -> float:
+    x, w = torch.randn(384, 1260, dtype=dtype), torch.randn(512, 1260, dtype=dtype)
+    for _ in range(5):
+        x @ w.T
+    t = time.perf_counter()
+    for _ in range(reps):
+        x @ w.T
+    return 2 * 384 * 1260 * 512 * reps / (time.perf_counter() - t) / 1e9
 
 
 if __name__ == "__main__":

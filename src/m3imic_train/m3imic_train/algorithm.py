@@ -12,6 +12,19 @@ minimising each on its own parameters. So this subclass leaves
 ``PPO.update`` untouched and runs the autoencoder's mini-batch updates on
 the same rollout right after it, with the same epochs / mini-batch split
 and its own Adam. Nothing of rsl-rl is forked.
+
+Two things keep the update cheap on a CPU without changing what is computed:
+
+* the robot latent ``z`` is encoded once per rollout step (in :meth:`act`)
+  and stored with the transition under ``LATENT_KEY``; the actor, the critic
+  and every PPO epoch read it back instead of re-running the 290-input
+  encoder (ten times per sample before). Exact, because the autoencoder only
+  moves after the PPO epochs.
+* ``ae_mixed_precision`` runs the autoencoder's forward/backward under
+  bfloat16 autocast (fp32 master weights and Adam state), about 2x faster
+  GEMMs on CPUs with AVX512-BF16/AMX; PPO itself stays fp32 (its
+  importance ratio is sensitive to log-prob error) unless rsl-rl's own
+  ``use_mixed_precision`` is asked for.
 """
 
 from __future__ import annotations
@@ -23,7 +36,7 @@ import torch.nn.functional as F
 from rsl_rl.algorithms import PPO
 from tensordict import TensorDict
 
-from m3imic_train.models import OBS_GROUP, M3imicActor, M3imicCritic, MultiModalAutoencoder
+from m3imic_train.models import LATENT_KEY, OBS_GROUP, M3imicActor, M3imicCritic, MultiModalAutoencoder
 
 
 @dataclass
@@ -58,6 +71,16 @@ def autoencoder_losses(
     return total, parts
 
 
+def bf16_is_fast(device: str) -> bool:
+    """Whether bfloat16 GEMMs run natively here (emulated bf16 on an older CPU is slower than fp32)."""
+    if torch.device(device).type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
 class M3imicPPO(PPO):
     """PPO whose update also trains the modality autoencoder on the rollout."""
 
@@ -66,8 +89,13 @@ class M3imicPPO(PPO):
 
     def __init__(self, actor, critic, storage, ae_learning_rate: float = 1e-3, ae_max_grad_norm: float = 1.0,
                  ae_weights: dict | None = None, ae_epochs: int | None = None, update_threads: int = 0,
-                 **kwargs):  # fmt: skip
+                 ae_mixed_precision: bool = False, **kwargs):  # fmt: skip
         super().__init__(actor, critic, storage, **kwargs)
+        # room for the per-step robot latent in the rollout storage (see act)
+        obs = storage.observations
+        obs[LATENT_KEY] = torch.zeros(*obs.batch_size, self._raw_actor.autoencoder.latent_dim, device=self.device)
+        #: bfloat16 autocast for the autoencoder update (only where the CPU/GPU computes bf16 natively)
+        self.ae_mixed_precision = ae_mixed_precision and bf16_is_fast(self.device)
         #: autoencoder epochs per update (None: as PPO's, the method's setting)
         self.ae_epochs = ae_epochs or self.num_learning_epochs
         #: torch threads during the update (0: leave as is); rollouts keep the cores for physics
@@ -82,9 +110,15 @@ class M3imicPPO(PPO):
         self.ae_max_grad_norm = ae_max_grad_norm
         self.ae_weights = AutoencoderLossWeights(**(ae_weights or {}))
 
+    def act(self, obs: TensorDict) -> torch.Tensor:
+        """PPO's act with the robot latent encoded once and carried along with the observation."""
+        obs = obs.copy()  # shallow: the env's own TensorDict is left as it is
+        obs[LATENT_KEY] = self.ae.encode("robot", obs[OBS_GROUP["robot"]]).detach()
+        return super().act(obs)
+
     def update(self) -> dict[str, float]:
         # take the rollout's observations before PPO.update clears the storage
-        observations = self.storage.observations.flatten(0, 1).clone()
+        observations = self.storage.observations.exclude(LATENT_KEY).flatten(0, 1).clone()
         threads = torch.get_num_threads()
         if self.update_threads:
             torch.set_num_threads(self.update_threads)
@@ -104,7 +138,8 @@ class M3imicPPO(PPO):
             perm = torch.randperm(n, device=self.device)
             for i in range(self.num_mini_batches):
                 idx = perm[i * mb : (i + 1) * mb]
-                loss, parts = autoencoder_losses(self.ae, observations[idx], self.ae_weights)
+                with torch.autocast(torch.device(self.device).type, dtype=torch.bfloat16, enabled=self.ae_mixed_precision):
+                    loss, parts = autoencoder_losses(self.ae, observations[idx], self.ae_weights)
                 self.ae_optimizer.zero_grad()
                 loss.backward()
                 torch.nn.utils.clip_grad_norm_(self.ae.parameters(), self.ae_max_grad_norm)

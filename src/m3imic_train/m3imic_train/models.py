@@ -32,6 +32,12 @@ from m3imic_core import layout
 
 OBS_GROUP = {"robot": "ref_robot", "human": "ref_human", "ee": "ref_ee"}
 
+#: observation key under which :class:`~m3imic_train.algorithm.M3imicPPO` stores
+#: the robot latent it computed once per rollout step, so the actor, the critic
+#: and all PPO epochs reuse it instead of re-running the encoder (it is exact:
+#: the autoencoder only changes after the PPO epochs of an update).
+LATENT_KEY = "z_robot"
+
 
 def mlp(sizes: list[int], last_activation: bool = False) -> nn.Sequential:
     layers: list[nn.Module] = []
@@ -76,6 +82,8 @@ class M3imicActor(MLPModel):
         return self.obs_dim + self._latent_dim
 
     def _z(self, obs: TensorDict) -> torch.Tensor:
+        if self.modality == "robot" and LATENT_KEY in obs.keys():
+            return obs[LATENT_KEY]
         return self.autoencoder.encode(self.modality, obs[OBS_GROUP[self.modality]]).detach()
 
     def get_latent(self, obs: TensorDict, masks=None, hidden_state=None) -> torch.Tensor:
@@ -103,6 +111,8 @@ class M3imicCritic(MLPModel):
         return self.obs_dim + self._latent_dim
 
     def _z(self, obs: TensorDict) -> torch.Tensor:
+        if LATENT_KEY in obs.keys():
+            return obs[LATENT_KEY]
         assert self._autoencoder is not None, "critic needs the actor's autoencoder"
         return self._autoencoder.encode("robot", obs["ref_robot"]).detach()
 

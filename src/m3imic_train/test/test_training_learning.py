@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from m3imic_core import artifact, layout
@@ -25,7 +26,8 @@ def _obs_batch(folder, n=256):
     return TensorDict({"ref_robot": w["robot"], "ref_human": w["human"], "ref_ee": w["ee"]}, batch_size=[n])
 
 
-def test_autoencoder_losses_decrease_on_a_fixed_batch(tmp_path):
+@pytest.mark.parametrize("bf16", [False, True], ids=["fp32", "bf16-autocast"])
+def test_autoencoder_losses_decrease_on_a_fixed_batch(tmp_path, bf16):
     batch = _obs_batch(make_tiny_dataset(tmp_path), n=64)
     torch.manual_seed(0)
     ae = MultiModalAutoencoder(hidden=(128, 64, 64))  # small: the loss, not the size, is under test
@@ -33,7 +35,8 @@ def test_autoencoder_losses_decrease_on_a_fixed_batch(tmp_path):
     w = AutoencoderLossWeights()
     first, parts0 = autoencoder_losses(ae, batch, w)
     for _ in range(60):
-        loss, parts = autoencoder_losses(ae, batch, w)
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            loss, parts = autoencoder_losses(ae, batch, w)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -120,3 +123,38 @@ def test_warm_start_from_half_precision_weights(tmp_path):
     assert (warm_run - ref).abs().max() < 0.02
     assert (fresh_run - ref).abs().max() > 0.05
     assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "d"), "--init-from", str(tmp_path / "nope.pt")]) == 2
+
+
+def test_rollout_latent_cache_is_exact(tmp_path):
+    """The robot latent stored at act time is what the encoder gives at update time, so reusing it is exact."""
+    from m3imic_train.models import LATENT_KEY
+
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg = _cfg(ds, tmp_path / "run", 1)
+    env, _ = train.build(cfg)
+    runner = train.M3imicRunner(env, cfg, None)
+    alg = runner.alg
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(cfg.ppo.num_steps_per_env):
+            obs, rew, dones, extras = env.step(alg.act(obs))
+            alg.process_env_step(obs, rew, dones, extras)
+    assert LATENT_KEY not in obs.keys()  # the env's observations are left alone
+    stored = alg.storage.observations.flatten(0, 1)
+    with torch.no_grad():
+        z = alg.ae.encode("robot", stored["ref_robot"])
+        torch.testing.assert_close(stored[LATENT_KEY], z)
+        # and the actor/critic give the same outputs with the cached latent as without it
+        plain = stored.exclude(LATENT_KEY)
+        torch.testing.assert_close(alg.actor(stored), alg.actor(plain))
+        torch.testing.assert_close(alg.critic(stored), alg.critic(plain))
+        # a non-robot modality never reads the robot latent
+        alg.actor.modality = "human"
+        torch.testing.assert_close(alg.actor(stored), alg.actor(plain))
+    # the update runs with the cache (PPO epochs + autoencoder) and returns finite losses
+    alg.actor.modality = "robot"
+    with torch.inference_mode():
+        alg.compute_returns(obs)
+    losses = alg.update()
+    assert all(torch.isfinite(torch.tensor(v)) for v in losses.values()), losses
+    env.close()
