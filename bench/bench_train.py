@@ -9,7 +9,10 @@ settings (the method's fp32 update on one thread; bf16 autocast for the
 autoencoder; two update threads; fewer autoencoder epochs). Prints
 env-steps/s and the ratios, then the ceiling the networks themselves set:
 multiply-adds per sample of one update at the GEMM rate measured on this
-CPU, against physics core-time per sample. The README records them.
+CPU, against physics core-time per sample. Besides the ratio to (a), each
+loop prints the share of its wall time spent inside the physics backend
+(the robots there walk, fall and reset, which costs more per step than the
+standing robots of (a)). The README records them.
 
     python bench/bench_train.py [--num-envs 64] [--iterations 3] [--dataset data/m3imic_dataset]
 """
@@ -60,13 +63,27 @@ def main() -> None:
     runner = M3imicRunner(env, cfg, None)
     alg = runner.alg
     runner.learn(1)  # warm-up
+    # time spent inside the physics backend during the loop: the robots walk, fall and get reset there,
+    # which costs more per step than the standing robots of (a)
+    physics_s = [0.0]
+    backend_step = env.backend.step
+
+    def timed_step(*args, **kw):
+        t0 = time.perf_counter()
+        out = backend_step(*args, **kw)
+        physics_s[0] += time.perf_counter() - t0
+        return out
+
+    env.backend.step = timed_step
     T = cfg.ppo.num_steps_per_env
     obs = env.get_observations()
+    physics_s[0] = 0.0
     t = time.perf_counter()
     with torch.inference_mode():
         for _ in range(T):
             obs, *_ = env.step(alg.act(obs))
-    rollout = N * T / (time.perf_counter() - t)
+    el = time.perf_counter() - t
+    rollout, rollout_physics_share = N * T / el, physics_s[0] / el
     alg.storage.clear()
     alg.transition.clear()
 
@@ -77,12 +94,14 @@ def main() -> None:
         ("AE 5 epochs, bf16 AE, 2 threads", 5, True, 2),
         (f"AE {a.ae_epochs} epochs, bf16 AE, 2 threads", a.ae_epochs, True, 2),
     ]
-    full = {}
+    full, share = {}, {}
     for label, epochs, bf16, threads in settings:
         alg.ae_epochs, alg.ae_mixed_precision, alg.update_threads = epochs, bf16 and bf16_is_fast("cpu"), threads
+        physics_s[0] = 0.0
         t = time.perf_counter()
         runner.learn(a.iterations)
-        full[label] = N * T * a.iterations / (time.perf_counter() - t)
+        el = time.perf_counter() - t
+        full[label], share[label] = N * T * a.iterations / el, physics_s[0] / el
     env.close()
 
     # the floor the networks set: multiply-adds per sample of one update, at the GEMM rate measured here
@@ -94,10 +113,12 @@ def main() -> None:
 
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}")
     print(f"envs: {N}, steps/iteration: {N * T}, PPO {cfg.ppo.num_learning_epochs} epochs x {cfg.ppo.num_mini_batches} mini-batches")
-    print(f"raw physics (mujoco.rollout, 2 threads) : {raw:8.0f} env-steps/s   1.00")
-    print(f"env rollout with policy                 : {rollout:8.0f} env-steps/s   {rollout / raw:.2f}")
+    print("                                                   env-steps/s  ratio to (a)  physics share of the loop")
+    print(f"(a) raw physics (mujoco.rollout, 2 threads, standing) : {raw:8.0f}   1.00")
+    print(f"(b) env rollout with policy                           : {rollout:8.0f}   {rollout / raw:.2f}"
+          f"          {rollout_physics_share:.2f}")
     for label, v in full.items():
-        print(f"full loop, {label:38s}: {v:8.0f} env-steps/s   {v / raw:.2f}")
+        print(f"(c) full loop, {label:38s}: {v:8.0f}   {v / raw:.2f}          {share[label]:.2f}")
     print(f"GEMM rate (384x1260 @ 1260x512, 1 thread): fp32 {gflops[torch.float32]:.0f} GFLOP/s, "
           f"bf16 {gflops[torch.bfloat16]:.0f} GFLOP/s")
     print(f"update work per sample: PPO {macs_ppo / 1e6:.1f} M multiply-adds, autoencoder (5 epochs) {macs_ae / 1e6:.1f} M")

@@ -94,7 +94,7 @@ def main() -> int:
     ap.add_argument("--policy-seconds", type=float, default=20.0, help="TRACKING seconds per modality")
     ap.add_argument("--baseline-seconds", type=float, default=15.0)
     ap.add_argument("--sim-seconds", type=float, default=5.0)
-    ap.add_argument("--train-envs", type=int, default=32)
+    ap.add_argument("--train-envs", type=int, default=64)
     ap.add_argument("--data-clips", type=int, default=6)
     ap.add_argument("--policy", default="", help="artifact for bench_policy (default: the shipped default.pt)")
     ap.add_argument("--skip", nargs="*", default=[], choices=["policy", "sim", "train", "data"])
@@ -156,19 +156,19 @@ def main() -> int:
                 rows.append(f"| sim real-time factor: {k} | not measured (exit {rc}) | | |")
 
     if "train" not in a.skip:
-        rc, out, dt = run([py, str(BENCH / "bench_train.py"), "--num-envs", str(a.train_envs), "--iterations", "1",
-                           "--ae-epochs", "1"], timeout=1200)  # fmt: skip
+        rc, out, dt = run([py, str(BENCH / "bench_train.py"), "--num-envs", str(a.train_envs), "--iterations", "2",
+                           "--ae-epochs", "2"], timeout=1200)  # fmt: skip
         raw.append(("bench_train.py", out, dt, rc))
-        for label, p in (("raw physics, mujoco.rollout (baseline)", r"raw physics[^:]*:\s*([\d.]+) env-steps/s"),
-                         ("env rollout with the policy", r"env rollout with policy\s*:\s*([\d.]+) env-steps/s"),
-                         ("full training loop (rollout + PPO + autoencoder)", r"full training loop[^:]*:\s*([\d.]+) env-steps/s")):  # fmt: skip
-            m = re.search(p, out)
-            base_m = re.search(r"raw physics[^:]*:\s*([\d.]+) env-steps/s", out)
-            if m and base_m:
-                v, b = float(m.group(1)), float(base_m.group(1))
-                rows.append(f"| training, {a.train_envs} envs: {label} | {v:.0f} env-steps/s | {v / b:.2f} | |")
-            else:
-                rows.append(f"| training: {label} | not measured (exit {rc}) | | |")
+        lines = re.findall(r"^\((a|b|c)\) (.+?)\s*:\s*([\d.]+)\s+([\d.]+)(?:\s+([\d.]+))?$", out, re.M)
+        for _, label, v, ratio, share in lines:
+            note = f"physics share of the loop {share}" if share else "baseline"
+            rows.append(f"| training, {a.train_envs} envs: {label} | {float(v):.0f} env-steps/s | {ratio} | {note} |")
+        ceiling = re.search(r"ceiling of the full loop with the method's epochs: ([\d.]+)", out)
+        if ceiling:
+            rows.append(f"| training: ceiling the method's update sets on this CPU (FLOPs at the measured GEMM rate) "
+                        f"| | {ceiling.group(1)} | see bench_train.py output |")
+        if not lines:
+            rows.append(f"| training | not measured (exit {rc}) | | |")
 
     if "data" not in a.skip:
         js = tmp / "data.json"
