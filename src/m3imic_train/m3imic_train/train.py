@@ -35,7 +35,7 @@ class M3imicRunner(OnPolicyRunner):
 
     def __init__(self, env: M3imicEnv, cfg: TrainConfig, log_dir: str):
         self.train_cfg = cfg
-        super().__init__(env, cfg.rsl_rl_cfg(), log_dir=log_dir, device="cpu")
+        super().__init__(env, cfg.rsl_rl_cfg(), log_dir=log_dir, device=resolve_device(cfg.device))
 
     def save(self, path: str, infos: dict | None = None) -> None:
         infos = {"env": self.env.state_dict(), "config": _asdict(self.train_cfg), **(infos or {})}
@@ -53,12 +53,29 @@ class M3imicRunner(OnPolicyRunner):
         prune_checkpoints(Path(d), self.train_cfg.keep_last, self.train_cfg.keep_every)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
-        infos = super().load(path, load_cfg, strict, map_location)
+        # a checkpoint written on one device resumes on another
+        infos = super().load(path, load_cfg, strict, map_location or self.device)
         if infos and "env" in infos:
             self.env.load_state_dict(infos["env"])
         # the checkpoint was written after iteration `iter` completed
         self.current_learning_iteration += 1
         return infos
+
+
+def resolve_device(name: str) -> str:
+    """``cpu``, ``cuda[:k]`` or ``auto`` (cuda when there is one) -> the learner's torch device.
+
+    Only the learner (policy, critic, autoencoder, PPO storage and update)
+    moves; physics and the environment's tensors stay on the CPU and rsl-rl's
+    runner carries observations and actions across.
+    """
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise ValueError(f"device {name!r}: this torch build / machine has no CUDA device (use cpu or auto)")
+    if name != "cpu" and not name.startswith("cuda"):
+        raise ValueError(f"device {name!r}: choose cpu, cuda, cuda:<k> or auto")
+    return name
 
 
 def _asdict(cfg: TrainConfig) -> dict:
@@ -157,8 +174,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"m3imic-train: {run_dir} already has checkpoints; pass --resume or another --run-dir", file=sys.stderr)
         return 2
     try:
+        resolve_device(cfg.device)
         env, lib = build(cfg)
-    except DatasetError as e:
+    except (DatasetError, ValueError) as e:
         print(f"m3imic-train: {e}", file=sys.stderr)
         return 2
     run_dir.mkdir(parents=True, exist_ok=True)

@@ -158,3 +158,18 @@ def test_rollout_latent_cache_is_exact(tmp_path):
     losses = alg.update()
     assert all(torch.isfinite(torch.tensor(v)) for v in losses.values()), losses
     env.close()
+
+
+def test_learner_device_choice(tmp_path, capsys):
+    assert train.resolve_device("cpu") == "cpu"
+    assert train.resolve_device("auto") == ("cuda" if torch.cuda.is_available() else "cpu")
+    with pytest.raises(ValueError, match="'tpu'"):
+        train.resolve_device("tpu")
+    if not torch.cuda.is_available():
+        cfg = _cfg(tmp_path / "ds-not-needed", tmp_path / "run", 1)
+        cfg.device = "cuda"
+        cfg_file = tmp_path / "cfg.yaml"
+        cfg.to_yaml(cfg_file)
+        assert train.main(["--config", str(cfg_file)]) == 2
+        assert "no CUDA device" in capsys.readouterr().err
+        assert not (tmp_path / "run").exists()  # nothing half-written
