@@ -55,13 +55,18 @@ def test_stack_tracks_the_builtin_clip(modality, clip, ros_graph, start_node, tm
     assert res["missing_frames"] == 0
     assert not res["sim_fallen"], res
     assert res["nonfinite_commands"] == 0
-    # one command per period; the first period(s) before the policy's first tick are lockstep idle advances
-    assert res["commands"] >= res["frames"] - 3, (res["commands"], res["frames"])
+    # one command per period; the first period (clip frame 0) is the lockstep sim's idle advance after the
+    # resume (the policy's tick for t0 came while the sim was paused, or not at all at t0 = 0); one more
+    # idle advance is allowed for a loop stalled a whole second on a loaded machine
+    assert res["commands"] >= res["frames"] - 2, (res["commands"], res["frames"])
     assert "TRACKING" in res["policy_states"] and "DAMPING" not in res["policy_states"], res["policy_states"]
-    # the policy took over soon after the reference's first frame (the reference nodes are not part of the
-    # lockstep loop: their first window reaches the policy 2-20 periods after the sim resumes)
-    assert res["first_tracking_frame"] is not None and res["first_tracking_frame"] <= 25
-    assert res["tracking_fraction"] > 0.5  # ~0.97 on an idle machine; lower when the reference stream lags (README)
+    # The start gate (StackRun.start): the sim resumes only once the policy holds the reference window for
+    # the paused instant, and every tick after waits for the window of its own period
+    # (lockstep_reference_wait), so the policy commands TRACKING from the first command after the resume
+    # (frame 1; frame 0 when its paused tick at t0 > 0 already tracked) and on every frame after, whatever
+    # the load: a late reference holds the loop instead of costing frames.
+    assert res["first_tracking_frame"] in (0, 1), (res["first_tracking_frame"], res["policy_states"])
+    assert res["tracking_fraction"] >= 0.99, (res["tracking_fraction"], res["reference_lag_max_s"])
     assert res["success"], f"{res['failure_reasons']} at {res['failure_time_s']} s"
     assert res["mpkpe_mm"] < MAX_MPKPE_MM[modality], f"E_mpkpe {res['mpkpe_mm']:.1f} mm"
     assert res["mpjae_rad"] < 0.35

@@ -15,8 +15,16 @@ What runs (the same executables as ``sim_stack.launch.py`` of
 
 Start-up order keeps the run deterministic in lockstep: the sim is paused
 and reset to the clip's first frame, then the reference and policy nodes
-start (the policy takes tens of seconds to load on a small machine), and
-only once both are up is the sim resumed.
+start (the policy takes tens of seconds to load on a small machine). The
+paused sim repeats ``/clock`` with the same time, on which the reference
+node sends its window for that instant (frame 0); only once the policy
+node reports that window (``/policy/status``: its clock at the paused time,
+``reference_age`` 0 — the start gate of ``docs/interfaces.md``) is the sim
+resumed. From then on the policy holds any tick whose window has not
+arrived yet (``lockstep_reference_wait``), so every tick uses the window
+for its own period, whatever the machine's load: the policy tracks from
+clip frame 1 (frame 0 is the lockstep sim's idle advance before the first
+command).
 
 The processes are started through a ``launch(package, executable,
 parameters=..., node_name=...)`` callable returning an object with
@@ -92,8 +100,8 @@ def node_parameters(cfg: StackConfig, clip: ReferenceClip) -> dict[str, tuple[st
     # the default) sits right at the default 0.6 rad bound. Widened, not disabled.
     pol = {"modality": cfg.modality, "auto_enable": True, "ramp_duration": 0.0, "blend_duration": 0.0,
            "use_sim_time": True, "start_max_joint_error": 1.0}  # fmt: skip
-    if cfg.clock_mode == "lockstep":  # hold ticks whose reference lags, instead of falling back to STANDBY
-        pol["lockstep_reference_wait"] = 0.5  # below the sim's lockstep_idle_timeout (1 s), which would advance in DAMPING
+    if cfg.clock_mode == "lockstep":  # hold a tick until the window for its period has arrived
+        pol["lockstep_reference_wait"] = 0.8  # below the sim's lockstep_idle_timeout (1 s), which would advance in DAMPING
     if cfg.policy:
         pol["policy"] = str(cfg.policy)
     pol.update(cfg.policy_params)
@@ -421,8 +429,9 @@ class StackRun:
             raise RuntimeError(f"/sim/pause {paused}: {res.message}")
 
     # ------------------------------------------------------------- run
-    def start(self, startup_timeout: float = 240.0) -> None:
-        """Sim paused at the clip's first frame, reference + policy up, then resume."""
+    def start(self, startup_timeout: float = 240.0, reference_timeout: float = 30.0) -> None:
+        """Sim paused at the clip's first frame, reference + policy up, the policy holding the reference
+        for the paused instant (``reference_timeout`` s wall at most), then resume."""
         self.wall_start = time.monotonic()
         m = self.monitor
         self.log(f"[stack] starting sim_node ({self.cfg.clock_mode}{', base held' if self.cfg.hold_base else ''})")
@@ -450,9 +459,47 @@ class StackRun:
                                f"{n.count_subscribers(topic)} subscribers; /clock: {n.count_subscribers('/clock')} "
                                "subscribers)")  # fmt: skip
         self.spin_for(1.0)  # let DDS match the endpoints it has just announced
-        self.log(f"[stack] all nodes up after {time.monotonic() - self.wall_start:.1f} s; resuming the sim")
+        self.log(f"[stack] all nodes up after {time.monotonic() - self.wall_start:.1f} s; waiting for the "
+                 "policy's first reference")  # fmt: skip
+        self.wait_for_policy_reference(reference_timeout)
+        self.log(f"[stack] policy has the reference for t = {m.clock:.2f} s after "
+                 f"{time.monotonic() - self.wall_start:.1f} s; resuming the sim")  # fmt: skip
         self.pause(False)
         self.wall_tracking = time.monotonic()
+
+    def policy_has_reference(self) -> bool:
+        """The start gate: the policy node, on the paused sim's clock, holds the window for that instant.
+
+        Read off ``/policy/status`` (docs/interfaces.md, "Start gate"): its stamp is the policy's
+        clock, ``reference_age`` the age of its newest reference of the active modality (-1: none).
+        While the sim stands still the reference node re-sends its window on every repeated
+        ``/clock``, so this becomes true without the clock moving. The monitor must have the window
+        too: the recorder's clip frame 0 is its stamp.
+        """
+        m = self.monitor
+        st = m.policy_status
+        if st is None or m.clock is None or m.references == 0:
+            return False
+        on_clock = abs(st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec - m.clock) < 1e-6
+        return on_clock and 0.0 <= st.reference_age < 0.5 * robot.CONTROL_DT
+
+    def wait_for_policy_reference(self, timeout: float) -> None:
+        """Spin (sim paused) until :meth:`policy_has_reference`; raise naming what did not arrive."""
+        if self.spin_until(self.policy_has_reference, timeout):
+            return
+        m = self.monitor
+        topic = REFERENCE_TOPICS[self.cfg.modality]
+        st = m.policy_status
+        ref_st = m.reference_status
+        policy = ("no /policy/status" if st is None else
+                  f"/policy/status at t = {st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec:.3f} s, state "
+                  f"{st.state}, reference_age {st.reference_age:.3f} s (-1: none), {st.dropped_references} "
+                  f"references dropped ({st.message})")  # fmt: skip
+        raise RuntimeError(
+            f"the policy has no reference on {topic} for the paused sim's time after {timeout:.0f} s "
+            f"(sim clock {'never received' if m.clock is None else f'{m.clock:.3f} s'}; {policy}; the monitor "
+            f"received {m.references} {topic} messages; /reference/status: "
+            f"{'none' if ref_st is None else f'{ref_st.state}: {ref_st.message}'})")  # fmt: skip
 
     def run_to_end(self, timeout: float = 600.0) -> bool:
         """Spin until the recorder has every frame (or ``timeout`` s wall); True if complete."""
@@ -467,7 +514,14 @@ class StackRun:
                          f"/{self.recorder.last_frame}, policy {st}")  # fmt: skip
             return self.recorder.done
 
-        return self.spin_until(progress, timeout)
+        if not self.spin_until(progress, timeout):
+            return False
+        # The command of the last scored period produced the sample that ended the run, but the two come
+        # on different topics: take the command too, or the last frame would count as not commanded.
+        last = self.recorder.last_frame - 1
+        self.spin_until(lambda: any((self.recorder.frame_at(t) or -1) >= last for t, _ in self.monitor.command_log[-3:]),
+                        2.0)  # fmt: skip
+        return True
 
     def close(self) -> dict[str, int]:
         rcs = {}

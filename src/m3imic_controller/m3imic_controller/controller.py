@@ -19,6 +19,10 @@ What each state commands (all targets clamped to the soft joint limits):
   them over ``modality_blend_duration``.
 * DAMPING: kp = 0, nominal kd.
 
+A state that lasts no time is left on the tick it is entered (a RAMP of
+0 s; STANDBY with an enabled, fresh, close reference): the state machine
+steps until it settles, at most WAIT → RAMP → STANDBY → TRACKING.
+
 "Effective action" is what the published target corresponds to,
 ``(q* - default) / scale``; it is fed back as the observation's
 ``last_action`` so that the policy sees the action the robot got.
@@ -266,11 +270,20 @@ class PolicyController:
             return self.last_action  # hold the previous action
         return self._fade.apply(now, a) if self._fade is not None else a
 
-    def tick(self, now: float) -> TickResult:
-        t0 = time.perf_counter()
-        st = self.robot_state()
-        state_ok = self._state_fresh(st, now)
-        ref = self.fresh_reference(self.modality, now)
+    def waits_for_reference(self, now: float, period: float) -> bool:
+        """True when this tick's decision would use a reference that lags the clock but is still fresh.
+
+        Enabled and not DAMPING (tracking, or about to start on this tick), with a reference of the
+        active modality older than half a period — the window for ``now`` has not arrived — yet not
+        stale. A lockstep node holds such a tick until the window for ``now`` arrives (bounded), so
+        that which window a tick uses does not depend on process timing. No reference at all, or a
+        stale one, does not wait: then the staleness rule decides (STANDBY).
+        """
+        if not self.sm.enabled or self.sm.state is State.DAMPING:
+            return False
+        return 0.5 * period < self.reference_age(now) <= self.cfg.reference_timeout
+
+    def _inputs(self, st: RobotState | None, state_ok: bool, ref: ri.ReferenceWindow | None) -> Inputs:
         s = self.sm.state
         fallen = ""
         far = ""
@@ -278,7 +291,7 @@ class PolicyController:
             fallen = self.safety.fall(st)
         if state_ok and s is State.STANDBY and self.sm.enabled and ref is not None:
             far = self.safety.too_far(st, ref)
-        inp = Inputs(
+        return Inputs(
             state_ok=state_ok,
             reference_ok=ref is not None,
             reference_close=not far,
@@ -287,7 +300,21 @@ class PolicyController:
             fall_reason=fallen,
             invalid_streak=max(self.state_invalid_streak, self.policy_invalid_streak),
         )
-        self._on_transitions(now, self.sm.step(now, inp), st)
+
+    def tick(self, now: float) -> TickResult:
+        t0 = time.perf_counter()
+        st = self.robot_state()
+        state_ok = self._state_fresh(st, now)
+        ref = self.fresh_reference(self.modality, now)
+        # The state machine takes one transition per step; a state that lasts no time (a RAMP of 0 s,
+        # STANDBY with an enabled, fresh, close reference) is left on the same tick, so that e.g. a robot
+        # reset to a clip's first pose is tracked from the first tick rather than pulled to the default
+        # pose for two. At most WAIT -> RAMP -> STANDBY -> TRACKING: three steps.
+        for _ in range(3):
+            transitions = self.sm.step(now, self._inputs(st, state_ok, ref))
+            self._on_transitions(now, transitions, st)
+            if not transitions or self.sm.state in (State.DAMPING, State.WAIT):
+                break
         cmd = self._command(now, st)
         if cmd is not None:
             cmd, problem = self.runner.safe(cmd)

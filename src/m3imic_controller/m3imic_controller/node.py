@@ -84,9 +84,9 @@ PARAMETERS = {
     "start_max_ee_error": (0.3, _float("refuse to start on an ee reference whose links are farther [m]", 0.0, 5.0)),
     "max_invalid_streak": (10, _int("consecutive invalid inputs before DAMPING", 1, 100000)),
     "lockstep_reference_wait": (0.0, _float(
-        "use_sim_time only: while TRACKING, hold a tick whose reference lags the clock by more than 1.5 "
-        "periods (publish nothing, so a lockstep sim waits) until a fresh reference arrives, at most this "
-        "long [s, wall]; 0 = off", 0.0, 5.0)),
+        "use_sim_time only: while enabled, hold a tick whose reference is fresh but older than half a period "
+        "(publish nothing, so a lockstep sim waits) until the window for this tick arrives, at most this long "
+        "per tick [s, wall]; 0 = off", 0.0, 5.0)),
     "status_rate": (10.0, _float("/policy/status rate [Hz]", 0.1, 100.0)),
     "diagnostics_rate": (1.0, _float("/diagnostics rate [Hz]", 0.1, 10.0)),
     "stats_window": (500, _int("ticks over which status statistics are computed", 10, 100000)),
@@ -178,11 +178,13 @@ class PolicyNode(Node):
         self.create_timer(1.0 / p["status_rate"], self.publish_status, clock=self._steady)
         self.create_timer(1.0 / p["diagnostics_rate"], self.publish_diagnostics, clock=self._steady)
         # lockstep: the reference nodes are not part of the sim <-> policy loop; a tick whose reference
-        # lags is held (no command, the sim waits) until the reference catches up or the wait runs out
+        # lags is held (no command, the sim waits) until the window for this tick arrives or the wait runs
+        # out (then it runs on the reference it has; each tick is bounded on its own, so a reference node
+        # that stops costs at most reference_timeout / period held ticks before STANDBY)
         self._ref_wait = p["lockstep_reference_wait"] if self.get_parameter("use_sim_time").value else 0.0
         self._held_since: float | None = None
-        self._gave_up = False  # the wait ran out: don't hold again until a reference arrives
         self.held_ticks = 0
+        self.held_timeouts = 0
         if self._ref_wait > 0:
             self.create_timer(0.005, self._release_held_tick, clock=self._steady)
         self.get_logger().info(
@@ -234,8 +236,7 @@ class PolicyNode(Node):
         err = self.ctl.on_reference(modality, msg, self.now())
         if err:
             self.warn(f"dropped: {err}")
-        self._gave_up = False
-        if self._held_since is not None and not self._reference_lags():
+        if self._held_since is not None and not self.ctl.waits_for_reference(self.now(), self.period):
             self._run_held_tick()
 
     def on_estop_topic(self, msg: Bool) -> None:
@@ -284,28 +285,23 @@ class PolicyNode(Node):
 
     # --------------------------------------------------------------- tick
     def on_tick(self) -> None:
-        if self._ref_wait > 0 and not self._gave_up and self._reference_lags():
+        if self._ref_wait > 0 and self.ctl.waits_for_reference(self.now(), self.period):
             if self._held_since is None:
                 self._held_since = time.monotonic()
                 self.held_ticks += 1
             return
         self._tick()
 
-    def _reference_lags(self) -> bool:
-        """TRACKING on a reference older than 1.5 periods: its node is behind the (lockstep) clock."""
-        if self.ctl.sm.state is not State.TRACKING:
-            return False
-        return 1.5 * self.period < self.ctl.reference_age(self.now()) < float("inf")
-
     def _run_held_tick(self) -> None:
         self._held_since = None
         self._tick()
 
     def _release_held_tick(self) -> None:
-        """Wall-clock bound of a held tick: then tick anyway, and keep ticking without holds until a
-        reference arrives (the controller's staleness rule then takes the policy to STANDBY)."""
+        """Wall-clock bound of a held tick: then it runs on the reference there is (fresh: it waited only
+        because it lagged). The next tick may be held again; once the reference is stale no tick waits and
+        the controller's staleness rule takes the policy to STANDBY."""
         if self._held_since is not None and time.monotonic() - self._held_since > self._ref_wait:
-            self._gave_up = True
+            self.held_timeouts += 1
             self._run_held_tick()
 
     def _tick(self) -> None:
@@ -374,7 +370,8 @@ class PolicyNode(Node):
         s.dropped_references, s.invalid_inputs = self.ctl.dropped_references, self.ctl.invalid_inputs
         s.message = self.ctl.sm.reason + (f"; last problem: {self.ctl.last_problem}" if self.ctl.last_problem else "")
         if self.held_ticks:
-            s.message += f"; {self.held_ticks} ticks held for a lagging reference (lockstep_reference_wait)"
+            s.message += (f"; {self.held_ticks} ticks held for a lagging reference (lockstep_reference_wait), "
+                          f"{self.held_timeouts} ran out")  # fmt: skip
         return s
 
     def publish_status(self) -> None:

@@ -95,7 +95,9 @@ def stamp_seconds(header) -> float:
 
 
 def _check_stamp(stamp: float, now: float, lim: Limits) -> None:
-    if stamp <= 0.0:
+    # A zero stamp is a forgotten stamp -- unless the node clock reads zero itself: a simulation
+    # clock at its start (a paused lockstep sim at t = 0 whose reference node sends frame 0 then).
+    if stamp <= 0.0 and not (stamp == 0.0 and now == 0.0):
         raise ReferenceRejected("stamp", "header.stamp is zero (unstamped); stamp references with the node clock")
     if stamp - now > lim.future_tolerance:
         raise ReferenceRejected(

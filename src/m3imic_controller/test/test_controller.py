@@ -96,6 +96,45 @@ def test_tracking_blends_in_and_stale_reference_blends_back_to_standby(runner):
     assert n_track > 0
 
 
+def test_zero_length_ramp_tracks_from_the_first_tick(runner):
+    """ramp_duration 0 (a robot reset to the clip's first pose): WAIT -> RAMP -> STANDBY -> TRACKING on
+    the first tick with state and a fresh reference, not one transition per tick towards the default pose."""
+    ctl = make(runner, ramp_duration=0.0, blend_duration=0.0)
+    loop = Loop(ctl)
+    loop.t = 1.0  # (a zero stamp is "unstamped")
+    loop.refs = {"robot"}
+    loop.step(1)
+    assert loop.states == [State.TRACKING]
+    assert [(t.source, t.target) for t in ctl.sm.history] == [
+        (State.WAIT, State.RAMP), (State.RAMP, State.STANDBY), (State.STANDBY, State.TRACKING)]
+    # ... while a ramp that takes time still ramps first
+    ctl = make(runner, ramp_duration=1.0)
+    loop = Loop(ctl)
+    loop.t = 1.0
+    loop.refs = {"robot"}
+    loop.step(1)
+    assert loop.states == [State.RAMP]
+
+
+def test_waits_for_reference_only_when_enabled_and_the_reference_lags_but_is_fresh(runner):
+    ctl = make(runner, ramp_duration=0.0)
+    assert not ctl.waits_for_reference(0.0, DT)  # no reference at all: nothing to wait for
+    loop = Loop(ctl)
+    loop.t = 1.0
+    loop.refs = {"robot"}
+    loop.step(5)
+    t_ref = loop.t - DT  # the newest reference's stamp
+    assert not ctl.waits_for_reference(t_ref, DT)  # the window for this tick is there
+    assert ctl.waits_for_reference(t_ref + DT, DT)  # one period behind
+    assert ctl.waits_for_reference(t_ref + 0.2, DT)  # still fresh (reference_timeout 0.2 s)
+    assert not ctl.waits_for_reference(t_ref + 0.25, DT)  # stale: STANDBY decides, nobody waits
+    ctl.disable(loop.t)
+    assert not ctl.waits_for_reference(t_ref + DT, DT)
+    ctl.enable(loop.t)
+    ctl.set_estop(loop.t, "service", True)
+    assert not ctl.waits_for_reference(t_ref + DT, DT)
+
+
 def test_far_reference_is_refused_not_snapped_to(runner):
     ctl = make(runner)
     loop = Loop(ctl).step(60)

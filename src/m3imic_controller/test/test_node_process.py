@@ -290,14 +290,16 @@ def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, sw
 
 def test_lockstep_holds_ticks_for_a_lagging_reference(ros_graph, start_node, artifact_path):
     """lockstep_reference_wait: a reference that falls behind the lockstep clock holds the loop
-    (no command, so the sim waits) instead of sending the policy to STANDBY; bounded by the wait."""
+    (no command, so the sim waits) instead of sending the policy to STANDBY; each held tick is bounded
+    by the wait, and once the reference is stale (reference_timeout) no tick waits any more."""
+    import re
     import time
 
     rosutil.require_workspace(("m3imic_msgs", "m3imic_controller", "m3imic_sim"))
     rig = Rig(ros_graph, sim_time=True)
     start_node(PKG, EXE, parameters={
         "policy": str(artifact_path), "modality": "robot", "ramp_duration": 0.2, "blend_duration": 0.0,
-        "use_sim_time": True, "auto_enable": True, "lockstep_reference_wait": 3.0,
+        "use_sim_time": True, "auto_enable": True, "lockstep_reference_wait": 2.0, "reference_timeout": 0.06,
     })  # fmt: skip
     start_node("m3imic_sim", "sim_node", parameters={
         "clock_mode": "lockstep", "hold_base": True, "publish_ground_truth": False, "lockstep_idle_timeout": 30.0,
@@ -322,8 +324,13 @@ def test_lockstep_holds_ticks_for_a_lagging_reference(ros_graph, start_node, art
     assert rig.status[-1].state == "TRACKING"
     rig.check_commands()
 
-    # a reference that never comes back: the hold is bounded, then the staleness rule -> STANDBY
+    # a reference that never comes back: every tick while it is still fresh (ages 0.02, 0.04 and maybe
+    # 0.06 s against reference_timeout 0.06 s) is held for the 2 s wait, then the staleness rule -> STANDBY
     rig.modalities = set()
     t0 = time.monotonic()
     rig.wait_state("STANDBY", 30.0)
-    assert time.monotonic() - t0 >= 2.5, "the hold ended before lockstep_reference_wait"
+    assert time.monotonic() - t0 >= 3.5, "fewer than two bounded holds before STANDBY"
+    ran_out = re.search(r"(\d+) ran out", rig.status[-1].message)
+    assert ran_out and int(ran_out.group(1)) >= 2, rig.status[-1].message
+    n = len(rig.commands)
+    assert ros_graph.spin_until(lambda: len(rig.commands) >= n + 20, 10.0), "STANDBY on a stale reference still holds"

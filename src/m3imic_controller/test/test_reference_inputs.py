@@ -143,3 +143,10 @@ def test_canonical_axes_agree_with_the_training_data_convention():
     from m3imic_controller.reference_inputs import SMPLX_CANONICAL_TO_ZUP
 
     np.testing.assert_array_equal(SMPLX_CANONICAL_TO_ZUP, smplx.CANONICAL_TO_ZUP)
+
+
+def test_zero_stamp_is_accepted_only_on_a_clock_at_zero():
+    """A lockstep sim paused at t = 0: its reference node stamps frame 0 with 0, the node clock reads 0."""
+    for modality in ("robot", "human", "ee"):
+        assert parse_reference(modality, good(modality, stamp=0.0), 0.0).stamp == 0.0
+        assert "unstamped" in str(rejected(modality, good(modality, stamp=0.0), now=0.02))

@@ -18,6 +18,7 @@ from builtin_interfaces.msg import Time
 from m3imic_msgs.msg import ReferenceStatus
 from m3imic_msgs.srv import Seek
 from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock as ClockMsg
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -45,6 +46,8 @@ STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=R
 # Robot pose for alignment and mocap input are sensor streams: best effort,
 # newest only (a reliable publisher, e.g. a hand-typed one, still matches).
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+# /clock as docs/interfaces.md gives it (reliable, keep last 1).
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
 
 ALIGN_SOURCES = ("imu", "odom", "none")
 PLAY_MODES = ("loop", "once")
@@ -175,6 +178,15 @@ class ClipPlayerNode(Node):
             f"waiting for {self.robot_pose.topic} to align the clip" if self.robot_pose.needed else "")
         self.create_timer(1.0 / windows.STREAM_FPS, self._tick)  # node clock: follows /clock with use_sim_time
         self.create_timer(1.0 / status_rate, self._publish_status)
+        # A timer on the node clock fires only when the clock moves. A lockstep sim that stands still
+        # (paused, or waiting for a command) repeats /clock with the same time every 0.5 s wall: on such a
+        # repeat the window for the current time goes out (playback starts then if it is due), or goes out
+        # again if it already has -- so a policy that starts while the sim is paused gets its first
+        # window before the sim resumes (docs/interfaces.md, "Timing and lockstep").
+        self._last_clock_ns: int | None = None
+        self._last_sent: tuple[int, object] | None = None  # (node clock ns, message) of the newest window
+        if self.get_parameter("use_sim_time").value:
+            self.create_subscription(ClockMsg, "/clock", self._on_clock, CLOCK_QOS)
         total = sum(n + 1 for n in self.last_frames)
         self.get_logger().info(
             f"{self.source_label}: {len(self.items)} file(s) {', '.join(self.names)} "
@@ -244,8 +256,20 @@ class ClipPlayerNode(Node):
         return response
 
     # ----- stream
+    def _on_clock(self, msg: ClockMsg) -> None:
+        t = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        standing = t == self._last_clock_ns and self.get_clock().now().nanoseconds == t
+        self._last_clock_ns = t
+        if not standing:
+            return  # the clock moved: the timer publishes (at 50 Hz, whatever the /clock rate)
+        if self._last_sent is not None and self._last_sent[0] == t:
+            self.pub.publish(self._last_sent[1])  # the same window again (same frame_index)
+        else:
+            self._tick()
+
     def _tick(self) -> None:
-        now = now_s(self)
+        now_ns = self.get_clock().now().nanoseconds
+        now = now_ns * 1e-9
         pb = self.timeline.playback
         if self._last_now is not None and now < self._last_now - 1e-9:
             pb.rebase(now)
@@ -269,7 +293,10 @@ class ClipPlayerNode(Node):
             elif cursors[0].clip != self._last_clip and self._last_clip >= 0:
                 self.get_logger().info(f"now playing {self.names[cursors[0].clip]}")
             self._last_state, self._last_clip = pb.state, cursors[0].clip
-        self.pub.publish(self.build_message(cursors, stamp(self), pb.stream_index(now)))
+        msg = self.build_message(cursors, Time(sec=now_ns // 1_000_000_000, nanosec=now_ns % 1_000_000_000),
+                                 pb.stream_index(now))  # fmt: skip
+        self.pub.publish(msg)
+        self._last_sent = (now_ns, msg)
 
     def _publish_status(self) -> None:
         pb = self.timeline.playback

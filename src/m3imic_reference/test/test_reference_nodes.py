@@ -187,6 +187,29 @@ def test_joint_replay_g1_moves_csv_as_recorded_and_sim_time(ros_graph, start_nod
     np.testing.assert_allclose(np.diff(idx), np.round(np.diff(stamps) * 50), atol=0)
 
 
+def test_standing_clock_sends_the_current_window_paused_sim_start(ros_graph, start_node):
+    """A lockstep sim paused at t = 0 repeats /clock with the same time: the node starts playback
+    and sends frame 0 then (a timer on the node clock alone would wait for the clock to move), again
+    on every repeat, and the stream goes on from there once the clock moves."""
+    node = ros_graph.node("tester")
+    robots = collector(node, RobotReference, "/reference/robot")
+    clock_pub = node.create_publisher(Clock, "/clock", 10)
+    start_node(PKG, "joint_replay_node", parameters={"clip": str(motion.default_clip_path()), "align_source": "none",
+                                                      "use_sim_time": True, "mode": "once"})  # fmt: skip
+    t_ns = [0]
+
+    def repeat():  # what a paused or waiting lockstep sim does (every 0.5 s there; faster here)
+        clock_pub.publish(Clock(clock=Time(sec=t_ns[0] // 10**9, nanosec=t_ns[0] % 10**9)))
+        ros_graph.spin_for(0.1)
+
+    assert ros_graph.spin_until(lambda: (repeat(), len(robots) >= 3)[1], 60.0), "no window on a standing clock"
+    assert {(sec(m.header.stamp), m.frame_index) for m in robots} == {(0.0, 0)}, "not frame 0 at t = 0, repeated"
+    n0 = len(robots)
+    t_ns[0] = 20_000_000  # the sim resumes: one control period
+    assert ros_graph.spin_until(lambda: (repeat(), len(robots) > n0)[1], 30.0)
+    assert (sec(robots[n0].header.stamp), robots[n0].frame_index) == (0.02, 1)
+
+
 # ---------------------------------------------------------------- smplx_node
 def amass_files(tmp_path) -> list[Path]:
     made = fx.write(tmp_path / "test_made_walk.npz", fps=120.0, seconds=2.0)
