@@ -261,8 +261,7 @@ class NodeProcess:
             cmd += ["-r", f"{key}:={value}"]
         if params_file:
             cmd += ["--params-file", str(params_file)]
-        for key, value in (parameters or {}).items():
-            cmd += ["-p", f"{key}:={_param_literal(value)}"]
+        cmd += param_args(parameters)
         if log_level:
             cmd += ["--log-level", log_level]
         self.cmd = cmd
@@ -323,12 +322,22 @@ class NodeProcess:
         self.stop()
 
 
-def _param_literal(value) -> str:
-    """A value as `-p name:=value` expects it (YAML)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_param_literal(v) for v in value) + "]"
-    if isinstance(value, str):
-        return "'" + value.replace("'", "''") + "'" if value == "" or any(c in value for c in " :,[]{}#") else value
-    return repr(value)
+def _load_ros_args():
+    """``m3imic_bringup.ros_args`` — the one definition of ``-p name:=value`` that the stack runner uses
+    too — loaded from its source file: it is dependency-free, and so every package's tests can use it
+    under ``colcon test`` without depending on m3imic_bringup being built or on the path."""
+    import importlib.util
+    import sys
+
+    name = "m3imic_bringup_ros_args"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, REPO_ROOT / "src" / "m3imic_bringup" / "m3imic_bringup" / "ros_args.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules[name] = module
+    return sys.modules[name]
+
+
+ros_args = _load_ros_args()
+param_literal = ros_args.param_literal  # a value as `-p name:=value` expects it (YAML)
+param_args = ros_args.param_args  # ["-p", "name:=value", ...]

@@ -113,12 +113,24 @@ def test_isolated_env_is_localhost_only():
 
 
 def test_param_literals():
-    assert rosutil._param_literal(True) == "true"
-    assert rosutil._param_literal(0.5) == "0.5"
-    assert rosutil._param_literal([1, 2]) == "[1,2]"
-    assert rosutil._param_literal("lockstep") == "lockstep"
-    assert rosutil._param_literal("a b:c") == "'a b:c'"
-    assert rosutil._param_literal("") == "''"
+    """tests/rosutil.py and the stack runner share m3imic_bringup.ros_args (one definition)."""
+    import numpy as np
+
+    assert Path(rosutil.ros_args.__file__) == rosutil.REPO_ROOT / "src/m3imic_bringup/m3imic_bringup/ros_args.py"
+    lit = rosutil.param_literal
+    assert lit(True) == "true" and lit(np.bool_(False)) == "false"
+    assert lit(0.5) == "0.5" and lit(np.float64(0.5)) == "0.5" and lit(np.int64(3)) == "3"
+    assert lit([1, 2]) == "[1,2]" and lit(("a", "b c")) == "[a,'b c']"
+    assert lit("lockstep") == "lockstep"
+    assert lit("a b:c") == "'a b:c'" and lit("it's") == "'it''s'"
+    assert lit("") == "''"
+    # strings YAML would read as another type stay strings
+    assert lit("true") == "'true'" and lit("1.0") == "'1.0'" and lit("off") == "'off'"
+    with pytest.raises(TypeError):
+        lit({"a": 1})
+    assert rosutil.param_args({"clock_mode": "lockstep", "hold_base": True}) == \
+        ["-p", "clock_mode:=lockstep", "-p", "hold_base:=true"]
+    assert lit("/tmp/a_b.npz") == "/tmp/a_b.npz"
 
 
 def test_executable_path_is_ros2_run_layout():

@@ -51,6 +51,7 @@ from m3imic_core import rotations as rot
 
 from .clips import ReferenceClip
 from .recorder import RobotSample, TrackingRecorder
+from .ros_args import param_args
 
 MODALITIES = ("robot", "human", "ee")
 REFERENCE_NODES = {"robot": "joint_replay_node", "human": "smplx_node", "ee": "mocap_ee_node"}
@@ -120,16 +121,6 @@ def executable(package: str, exe: str) -> Path:
     return Path(get_package_prefix(package)) / "lib" / package / exe
 
 
-def _literal(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (list, tuple)):
-        return "[" + ",".join(_literal(x) for x in v) + "]"
-    if isinstance(v, str):
-        return "'" + v.replace("'", "''") + "'" if v == "" or any(c in v for c in " :,[]{}#") else v
-    return repr(v)
-
-
 class NodeProcess:
     """An installed node run as ``ros2 run`` would, output to a log file, stopped with SIGINT."""
 
@@ -138,8 +129,7 @@ class NodeProcess:
         cmd = [str(executable(package, exe)), "--ros-args"]
         if node_name:
             cmd += ["-r", f"__node:={node_name}"]
-        for k, v in (parameters or {}).items():
-            cmd += ["-p", f"{k}:={_literal(v)}"]
+        cmd += param_args(parameters)
         self.name = node_name or exe
         Path(log_dir).mkdir(parents=True, exist_ok=True)
         self.log_path = Path(log_dir) / f"{self.name}.log"
