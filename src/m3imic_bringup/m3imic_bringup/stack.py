@@ -380,14 +380,27 @@ class StackRun:
                 if self.strict:
                     raise RuntimeError(f"{name} exited unexpectedly (log above)")
 
-    def call(self, client, request, timeout: float = 30.0):
+    def call(self, client, request, timeout: float = 30.0, attempt_timeout: float = 5.0):
+        """Call a service, asking again every ``attempt_timeout`` s until ``timeout``.
+
+        Only for idempotent requests (pause, reset to a pose, enable): right after a server appears,
+        ``service_is_ready`` can be true while the server's response writer has not yet matched this
+        client's reader; the server then logs "failed to send response (timeout)" and the answer is
+        lost for good, so waiting longer does not help but asking again does.
+        """
+        deadline = time.monotonic() + timeout
         if not self.spin_until(client.service_is_ready, timeout):
             raise RuntimeError(f"service {client.srv_name} not available after {timeout:.0f} s")
-        fut = client.call_async(request)
-        self.spin_until(fut.done, timeout)
-        if not fut.done():
-            raise RuntimeError(f"service {client.srv_name} did not answer in {timeout:.0f} s")
-        return fut.result()
+        attempts = 0
+        while True:
+            attempts += 1
+            fut = client.call_async(request)
+            if self.spin_until(fut.done, max(0.0, min(attempt_timeout, deadline - time.monotonic()))):
+                return fut.result()
+            client.remove_pending_request(fut)
+            if time.monotonic() >= deadline:
+                raise RuntimeError(f"service {client.srv_name} did not answer in {timeout:.0f} s ({attempts} requests)")
+            self.log(f"[stack] {client.srv_name}: no answer in {attempt_timeout:.0f} s; asking again")
 
     def start_node(self, name: str):
         pkg, exe, params = self.specs[name]

@@ -147,3 +147,44 @@ def test_command_kind_reads_the_policy_state_off_the_command():
     assert command_kind(standby) == "STANDBY" and command_kind(shuffled) == "STANDBY"
     assert command_kind(moved) == "TRACKING"
     assert command_kind(damping) == "DAMPING"
+
+
+def test_stack_call_asks_again_when_an_answer_is_lost():
+    """A service answer lost right after discovery ("failed to send response"): the request goes out again."""
+    from m3imic_bringup.stack import StackRun
+
+    class Future:
+        def __init__(self, answered):
+            self.answered = answered
+
+        def done(self):
+            return self.answered
+
+        def result(self):
+            return "answer"
+
+    class Client:
+        srv_name = "/sim/pause"
+
+        def __init__(self, lost):
+            self.lost, self.requests, self.removed = lost, 0, 0
+
+        def service_is_ready(self):
+            return True
+
+        def call_async(self, request):
+            self.requests += 1
+            return Future(self.requests > self.lost)
+
+        def remove_pending_request(self, fut):
+            self.removed += 1
+
+    run = StackRun.__new__(StackRun)  # no graph needed: spin_until only evaluates the predicate here
+    run.spin_until = lambda pred, timeout: pred()
+    logged = []
+    run.log = logged.append
+    cli = Client(lost=2)
+    assert run.call(cli, object(), timeout=30.0, attempt_timeout=0.01) == "answer"
+    assert (cli.requests, cli.removed) == (3, 2) and len(logged) == 2 and "/sim/pause" in logged[0]
+    with pytest.raises(RuntimeError, match="/sim/pause did not answer"):
+        run.call(Client(lost=10**9), object(), timeout=0.05, attempt_timeout=0.01)
