@@ -241,9 +241,11 @@ def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, sw
     """Against the sim node in lockstep with the base held."""
     rosutil.require_workspace(("m3imic_msgs", "m3imic_controller", "m3imic_sim"))
     rig = Rig(ros_graph, sim_time=True)
+    # the rig's references follow /clock from this test process, outside the lockstep loop: without the
+    # wait a busy machine lets them fall more than reference_timeout behind (TRACKING -> STANDBY at random)
     start_node(PKG, EXE, parameters={
         "policy": str(switch_artifact_path), "modality": "robot", "ramp_duration": 2.0,
-        "use_sim_time": True, "auto_enable": True,
+        "use_sim_time": True, "auto_enable": True, "lockstep_reference_wait": 0.5,
     })  # fmt: skip
     rig.wait_state("WAIT", 90.0)  # no robot state yet: nothing commanded
     assert not rig.commands
