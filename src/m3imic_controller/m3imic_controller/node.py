@@ -107,6 +107,31 @@ def stamp_of(t: float):
     return Time(sec=sec, nanosec=int((t - sec) * 1e9))
 
 
+class CommandMessage:
+    """The one ``JointCommand`` message the node publishes, refilled in place every tick.
+
+    Its float64 fields are ``array.array`` objects (what the generated message stores anyway)
+    with NumPy views onto them: a command goes in by five 29-value copies instead of five
+    ``tolist()`` conversions and a fresh message with a fresh name list per tick. Reusing it is
+    safe because ``publish`` serialises synchronously; a view keeps its array from being resized.
+    """
+
+    FIELDS = ("position", "velocity", "effort", "kp", "kd")
+
+    def __init__(self, joint_names) -> None:
+        zeros = [0.0] * len(joint_names)
+        self.msg = JointCommand(joint_names=list(joint_names), **{f: zeros for f in self.FIELDS})
+        self._views = tuple(np.frombuffer(getattr(self.msg, f), dtype=np.float64) for f in self.FIELDS)
+
+    def fill(self, cmd, now: float) -> JointCommand:
+        st = self.msg.header.stamp
+        st.sec = int(now // 1)
+        st.nanosec = int((now - st.sec) * 1e9)
+        for view, f in zip(self._views, self.FIELDS):
+            view[:] = getattr(cmd, f)
+        return self.msg
+
+
 class PolicyNode(Node):
     def __init__(self) -> None:
         super().__init__("policy_node")
@@ -150,6 +175,7 @@ class PolicyNode(Node):
         ]  # all three: a switch needs the new modality's reference before it happens
         self.sub_estop = self.create_subscription(Bool, "/policy/estop", self.on_estop_topic, LATCHED)
         self.pub_cmd = self.create_publisher(JointCommand, "/joint_command", LATEST_RELIABLE)
+        self._cmd_msg = CommandMessage(self.runner.joint_names)
         self.pub_status = self.create_publisher(PolicyStatus, "/policy/status", STATUS_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS_QOS)
         self.create_service(Trigger, "/policy/enable", self.srv_enable)
@@ -339,15 +365,7 @@ class PolicyNode(Node):
             self.warn(self.ctl.sm.reason)
 
     def _command_msg(self, cmd, now: float) -> JointCommand:
-        msg = JointCommand()
-        msg.header.stamp = stamp_of(now)
-        msg.joint_names = list(self.runner.joint_names)
-        msg.position = cmd.position.tolist()
-        msg.velocity = cmd.velocity.tolist()
-        msg.effort = cmd.effort.tolist()
-        msg.kp = cmd.kp.tolist()
-        msg.kd = cmd.kd.tolist()
-        return msg
+        return self._cmd_msg.fill(cmd, now)
 
     # ------------------------------------------------------------- status
     def status(self) -> PolicyStatus:

@@ -89,6 +89,14 @@ class ObservationBuilder:
     def __init__(self, traced: bool = True) -> None:
         self._cache: dict[str, tuple[ReferenceWindow, torch.Tensor]] = {}
         self._f = _Traced() if traced else obs
+        # The proprioception's six inputs as (1, n) float32 arrays written in place every tick, and
+        # torch views of the same memory made once: no per-tick conversion copies or tensor objects.
+        # Writing float64 into them rounds exactly as ``astype(np.float32)`` does, so the numbers are
+        # those of a fresh conversion (a test compares with the training call); the output of the
+        # functions is a new tensor (``torch.cat``), never a view of these buffers.
+        nj = robot.NUM_JOINTS
+        self._buf = [np.zeros((1, n), dtype=np.float32) for n in (4, 4, 3, nj, nj, nj)]
+        self._buf_t = tuple(torch.from_numpy(b) for b in self._buf)
 
     def window(self, ref: ReferenceWindow) -> torch.Tensor:
         """(1, D_modality); computed once per reference (the node does it on arrival)."""
@@ -107,15 +115,15 @@ class ObservationBuilder:
         return w
 
     def proprioception(self, state: RobotState, ref_root_quat: np.ndarray, last_action: np.ndarray) -> torch.Tensor:
+        q, q_ref, gyro, jpos, jvel, act = self._buf
+        np.copyto(q[0], state.root_quat)
+        np.copyto(q_ref[0], ref_root_quat)
+        np.copyto(gyro[0], state.ang_vel)
+        np.subtract(state.joint_pos, _DEFAULT, out=jpos[0])  # in float64, then rounded once, as before
+        np.copyto(jvel[0], state.joint_vel)
+        np.copyto(act[0], last_action)
         with torch.no_grad():
-            return self._f.proprioception(
-                _t(state.root_quat)[None],
-                _t(ref_root_quat)[None],
-                _t(state.ang_vel)[None],
-                _t(state.joint_pos - _DEFAULT)[None],
-                _t(state.joint_vel)[None],
-                _t(last_action)[None],
-            )
+            return self._f.proprioception(*self._buf_t)
 
     def build(self, state: RobotState, ref: ReferenceWindow, last_action: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
         """(window (1, D), proprio (1, 96)) for the policy's ``forward``."""

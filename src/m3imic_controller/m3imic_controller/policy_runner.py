@@ -23,6 +23,13 @@ from m3imic_core.pd import MAX_KD, MAX_KP, JointCommand, validate_command
 MODALITY_INDEX = {m: i for i, m in enumerate(layout.MODALITIES)}
 
 
+def _frozen(values) -> np.ndarray:
+    """A read-only float64 copy: shared by every command, so nobody may write into it."""
+    a = np.array(values, dtype=np.float64)
+    a.flags.writeable = False
+    return a
+
+
 class PolicyOutputError(RuntimeError):
     """The policy produced an unusable action (wrong shape or not finite)."""
 
@@ -50,14 +57,17 @@ class PolicyRunner:
         self.source = source
         r = metadata["robot"]
         self.joint_names = tuple(r["joint_names"])
-        self.default = np.asarray(r["default_joint_pos"], dtype=np.float64)
-        self.scale = np.asarray(r["action_scale"], dtype=np.float64)
+        self.default = _frozen(r["default_joint_pos"])
+        self.scale = _frozen(r["action_scale"])
         self.clip = float(r["action_clip"])
-        self.kp = np.asarray(r["kp"], dtype=np.float64)
-        self.kd = np.asarray(r["kd"], dtype=np.float64)
+        self.kp = _frozen(r["kp"])
+        self.kd = _frozen(r["kd"])
         lim = np.asarray(r["soft_joint_limits"], dtype=np.float64)
-        self.q_min, self.q_max = lim[:, 0], lim[:, 1]
-        self._zero = np.zeros(robot.NUM_JOINTS)
+        self.q_min, self.q_max = _frozen(lim[:, 0]), _frozen(lim[:, 1])
+        self._zero = _frozen(np.zeros(robot.NUM_JOINTS))
+        # Position commands share these read-only gain and zero arrays (no per-tick copies), validated
+        # here once: per tick, ``safe`` then only has the position targets left to check.
+        validate_command(JointCommand(self.default, self._zero, self._zero, self.kp, self.kd))
 
     @classmethod
     def load(cls, path: str | Path, num_threads: int = 1, freeze: bool = True) -> "PolicyRunner":
@@ -110,22 +120,31 @@ class PolicyRunner:
 
     # ------------------------------------------------------------ commands
     def clamp(self, q: np.ndarray) -> np.ndarray:
-        """Clamp position targets into the soft joint limits."""
+        """Clamp position targets into the soft joint limits (a new array)."""
         return np.minimum(np.maximum(q, self.q_min), self.q_max)
 
     def target_from_action(self, action: np.ndarray) -> np.ndarray:
-        return self.clamp(self.default + self.scale * np.clip(action, -self.clip, self.clip))
+        """``clamp(default + scale · clip(action))``: training's action -> target map, then the soft limits."""
+        t = np.maximum(np.asarray(action, dtype=np.float64), -self.clip)  # np.clip without its Python wrapper
+        np.minimum(t, self.clip, out=t)
+        np.multiply(t, self.scale, out=t)
+        np.add(t, self.default, out=t)
+        np.maximum(t, self.q_min, out=t)
+        return np.minimum(t, self.q_max, out=t)
 
     def action_from_target(self, q: np.ndarray) -> np.ndarray:
         """The (effective) action that would command ``q``: (q - default) / scale."""
         return (np.asarray(q, dtype=np.float64) - self.default) / self.scale
 
     def position_command(self, q: np.ndarray) -> JointCommand:
-        """Nominal-gain position command to ``q`` (clamped to the soft limits)."""
-        return JointCommand(self.clamp(q), self._zero.copy(), self._zero.copy(), self.kp.copy(), self.kd.copy())
+        """Nominal-gain position command to ``q`` (clamped to the soft limits).
+
+        velocity, effort, kp and kd are the runner's own read-only arrays (validated at load), shared.
+        """
+        return JointCommand(self.clamp(q), self._zero, self._zero, self.kp, self.kd)
 
     def action_command(self, action: np.ndarray) -> JointCommand:
-        return self.position_command(self.default + self.scale * np.clip(action, -self.clip, self.clip))
+        return JointCommand(self.target_from_action(action), self._zero, self._zero, self.kp, self.kd)
 
     def damping_command(self) -> JointCommand:
         """kp = 0, nominal kd, zero targets: the passive fallback."""
@@ -135,8 +154,16 @@ class PolicyRunner:
         """``cmd`` if it validates and lies in the soft limits, else the damping command and why.
 
         One vectorised check on the fast path; :func:`validate_command` (which
-        names the first bad field and joint) only runs when it fails.
+        names the first bad field and joint) only runs when it fails. A command
+        of this runner's (:meth:`position_command`, :meth:`action_command`)
+        carries its read-only gain and zero arrays, validated at load: only the
+        position targets are checked (the range test also fails for NaN).
         """
+        if cmd.kp is self.kp and cmd.kd is self.kd and cmd.velocity is self._zero and cmd.effort is self._zero:
+            pos = cmd.position
+            if np.shape(pos) == (robot.NUM_JOINTS,) and (
+                    (pos >= self.q_min - 1e-9) & (pos <= self.q_max + 1e-9)).all():  # fmt: skip
+                return cmd, ""
         try:
             arr = np.stack([cmd.position, cmd.velocity, cmd.effort, cmd.kp, cmd.kd])
         except ValueError as e:

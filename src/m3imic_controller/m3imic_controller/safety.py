@@ -29,13 +29,17 @@ from m3imic_controller.state_inputs import RobotState
 
 def _world_z_row(q: np.ndarray) -> np.ndarray:
     """Third row of R(q) (wxyz): world z of a body-frame vector is this · v."""
-    w, x, y, z = (float(v) for v in q)
+    w, x, y, z = np.asarray(q, dtype=np.float64).tolist()
     return np.array([2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)])
+
+
+def _tilt(z_row: np.ndarray) -> float:
+    return float(math.acos(max(-1.0, min(1.0, float(z_row[2])))))
 
 
 def tilt_angle(root_quat: np.ndarray) -> float:
     """Angle (rad) between the pelvis z axis and world up."""
-    return float(math.acos(max(-1.0, min(1.0, _world_z_row(root_quat)[2]))))
+    return _tilt(_world_z_row(root_quat))
 
 
 def orientation_error(a: np.ndarray, b: np.ndarray) -> float:
@@ -69,14 +73,16 @@ class RobotKinematics:
         self._fk(q)
         return float(-self.data.xpos[self._feet, 2].min())
 
-    def pelvis_height(self, state: RobotState) -> float:
+    def pelvis_height(self, state: RobotState, z_row: np.ndarray | None = None) -> float:
         """Estimated pelvis height (m) above the lowest foot sole, lowest foot on the floor.
 
         Calibrated so that the default pose on a flat floor gives
-        ``robot.DEFAULT_ROOT_HEIGHT``.
+        ``robot.DEFAULT_ROOT_HEIGHT``. ``z_row``: ``_world_z_row(state.root_quat)`` if the caller has it.
         """
         self._fk(state.joint_pos)
-        clearance = float(-(self.data.xpos[self._feet] @ _world_z_row(state.root_quat)).min())
+        if z_row is None:
+            z_row = _world_z_row(state.root_quat)
+        clearance = float(-(self.data.xpos[self._feet] @ z_row).min())
         return clearance + (robot.DEFAULT_ROOT_HEIGHT - self._default_clearance)
 
     def end_effectors(self, q: np.ndarray) -> np.ndarray:
@@ -107,12 +113,13 @@ class SafetyMonitor:
     def fall(self, state: RobotState) -> str:
         """Why the robot counts as fallen, or '' when it does not."""
         lim = self.limits
+        z_row = _world_z_row(state.root_quat)  # once for both checks
         if lim.fall_max_tilt > 0:
-            t = tilt_angle(state.root_quat)
+            t = _tilt(z_row)
             if t > lim.fall_max_tilt:
                 return f"pelvis tilted {t:.2f} rad (limit {lim.fall_max_tilt})"
         if lim.fall_min_height > 0:
-            h = self.kin.pelvis_height(state)
+            h = self.kin.pelvis_height(state, z_row)
             if h < lim.fall_min_height:
                 return f"estimated pelvis height {h:.2f} m (limit {lim.fall_min_height})"
         return ""

@@ -120,3 +120,25 @@ def test_traced_and_eager_observations_are_identical():
         traced.proprioception(st, clip["root_quat"][9], clip["joint_vel"][5]),
         eager.proprioception(st, clip["root_quat"][9], clip["joint_vel"][5]), rtol=0, atol=0,
     )  # fmt: skip
+
+
+@pytest.mark.parametrize("traced", [True, False])
+def test_proprioception_in_place_buffers_equal_a_fresh_conversion(traced):
+    """The builder writes its inputs into reused float32 buffers: bit for bit what converting each
+    array afresh gives, and a returned tensor does not change when the next tick reuses the buffers."""
+    f = ob._Traced() if traced else obs
+    conv = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))[None]  # noqa: E731  (the old path)
+    builder = ob.ObservationBuilder(traced=traced)
+    outs, expected = [], []
+    for _ in range(20):
+        q, q_ref = rot.quat_normalize(RNG.standard_normal(4)), rot.quat_normalize(RNG.standard_normal(4))
+        st = RobotState(robot.DEFAULT_JOINT_POS + RNG.standard_normal(29), RNG.standard_normal(29), q,
+                        RNG.standard_normal(3), 0.0, 0.0)  # fmt: skip
+        last = RNG.standard_normal(29)
+        with torch.no_grad():
+            expected.append(f.proprioception(conv(st.root_quat), conv(q_ref), conv(st.ang_vel),
+                                             conv(st.joint_pos - robot.DEFAULT_JOINT_POS), conv(st.joint_vel),
+                                             conv(last)))  # fmt: skip
+        outs.append(builder.proprioception(st, q_ref, last))
+    for got, exp in zip(outs, expected):
+        torch.testing.assert_close(got, exp, rtol=0, atol=0)

@@ -76,8 +76,27 @@ def test_commands_are_clamped_to_soft_limits_and_never_nan(runner):
     safe, why = runner.safe(cmd)
     assert "soft joint limits" in why and not safe.kp.any()
     cmd = runner.action_command(np.zeros(29))
+    with pytest.raises(ValueError):  # the gains are the runner's, shared by every command: read-only
+        cmd.kp[2] = -1.0
+    cmd.kp = cmd.kp.copy()  # a command with gains of its own gets the full check
     cmd.kp[2] = -1.0
     assert "kp" in runner.safe(cmd)[1]
+    cmd = runner.action_command(np.zeros(29))
+    cmd.velocity = np.full(29, np.inf)
+    assert "velocity" in runner.safe(cmd)[1]
+
+
+def test_action_command_is_training_target_map_bit_for_bit(runner):
+    """The in-place target computation equals clamp(default + scale * clip(a)) exactly, NaN included."""
+    rng = np.random.default_rng(3)
+    for a in (rng.standard_normal((200, 29)) * 20).tolist() + [[np.nan] * 29]:
+        a = np.asarray(a)
+        expected = np.minimum(np.maximum(runner.default + runner.scale * np.clip(a, -runner.clip, runner.clip),
+                                         runner.q_min), runner.q_max)  # fmt: skip
+        np.testing.assert_array_equal(runner.action_command(a).position, expected)
+    a = np.ones(29)
+    runner.action_command(a)
+    np.testing.assert_array_equal(a, np.ones(29))  # the action itself is not written into
 
 
 def test_non_finite_policy_output_raises(runner):
