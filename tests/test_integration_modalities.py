@@ -9,13 +9,14 @@ the run from the sim's ground truth with ``m3imic_core.tracking_metrics``,
 the training evaluation's definitions.
 
 Thresholds fit the SHIPPED policy, which is an early training snapshot
-(iteration ~50 of loco_v2): free-standing it falls after ~0.9 s of the walk
+(iteration 825 of loco_v3): free-standing it falls after ~1.4 s of the walk
 (``docs/parity.md``), so these tests hold the pelvis on the sim's gantry
 (``hold_base``) and check that the graph runs end to end without a fall, a
-non-finite command or a missing frame, that the policy reaches TRACKING
-and that the root-relative body error stays below a bound the snapshot
-meets (measured 56.9 / 56.0 / 54.9 mm for robot / human / ee with the base held;
-bound 90 mm). A better policy should allow: ``hold_base=False``, success over
+non-finite command or a missing frame, that the policy tracks from the
+first command after the start gate on every frame, and that the
+root-relative body error stays below a bound the snapshot meets (measured
+61.9 / 62.2 / 61.3 mm for robot / human / ee with the base held, the same
+to the last digit run after run; bound 90 mm). A better policy should allow: ``hold_base=False``, success over
 the 2 s and E_mpkpe < 60 mm (the paper's policies track at 30-50 mm) — tighten
 ``MAX_MPKPE_MM`` and drop ``hold_base`` when the shipped artifact gets there.
 """
