@@ -23,6 +23,14 @@ A state that lasts no time is left on the tick it is entered (a RAMP of
 0 s; STANDBY with an enabled, fresh, close reference): the state machine
 steps until it settles, at most WAIT → RAMP → STANDBY → TRACKING.
 
+The policy's modality encoder depends only on the reference window: with
+an artifact that exports ``act`` the window's latent is computed once, when
+the reference arrives (``on_reference``, next to the window itself), and a
+tick runs only the proprioception and ``act(latent, proprio)`` — exactly the
+numbers of ``forward`` (checked at load and tested). The controller is not
+thread-safe and need not be: the node calls it from one executor thread
+(``rclpy.spin``: reference callbacks and ticks never overlap).
+
 "Effective action" is what the published target corresponds to,
 ``(q* - default) / scale``; it is fed back as the observation's
 ``last_action`` so that the policy sees the action the robot got.
@@ -111,6 +119,7 @@ class PolicyController:
         self._joints: tuple[np.ndarray, np.ndarray, float] | None = None
         self._imu: tuple[np.ndarray, np.ndarray, float] | None = None
         self.refs: dict[str, ri.ReferenceWindow] = {}
+        self._latents: dict[str, tuple[ri.ReferenceWindow, object]] = {}  # modality -> (ref, its latent)
         self.zero = np.zeros(robot.NUM_JOINTS)
         self.last_action = self.zero.copy()  # effective action of the last command
         self._ramp_start: np.ndarray | None = None
@@ -165,7 +174,18 @@ class PolicyController:
             return self.last_problem
         self.refs[modality] = ref
         self.obs.window(ref)  # compute the window on arrival, not in the control tick
+        if self.runner.use_act:
+            self._latent(ref)  # and its latent: the encoder runs once per window, not per tick
         return ""
+
+    def _latent(self, ref: ri.ReferenceWindow):
+        """The encoder's latent of ``ref``'s window, cached per reference (computed on arrival)."""
+        hit = self._latents.get(ref.modality)
+        if hit is not None and hit[0] is ref:
+            return hit[1]
+        z = self.runner.encode(self.obs.window(ref), ref.modality)
+        self._latents[ref.modality] = (ref, z)
+        return z
 
     def robot_state(self) -> RobotState | None:
         if self._joints is None or self._imu is None:
@@ -248,6 +268,9 @@ class PolicyController:
         ref = self.refs.get(modality)
         if ref is None:
             return None
+        if self.runner.use_act:
+            proprio = self.obs.proprioception(st, ref.root_quat[0], self.last_action)
+            return self.runner.act(self._latent(ref), proprio)
         window, proprio = self.obs.build(st, ref, self.last_action)
         return self.runner.infer(window, proprio, modality)
 

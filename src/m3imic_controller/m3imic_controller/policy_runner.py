@@ -2,7 +2,10 @@
 
 ``PolicyRunner`` loads an artifact (:mod:`m3imic_core.artifact`, refused
 with a message naming every field that differs from this robot), runs
-``forward(window, proprio, modality)`` and composes the low-level command:
+``forward(window, proprio, modality)`` — or, for an artifact that exports
+``act`` (metadata ``interface.methods``), ``encode(window, modality)`` once
+per reference window and ``act(latent, proprio)`` per tick: the same
+numbers, checked at load — and composes the low-level command:
 ``q* = default + scale * clip(action, +/- clip)`` clamped to the soft joint
 limits, ``kp``/``kd`` from the artifact's metadata. Nothing that is not
 finite ever leaves here: a non-finite policy output raises
@@ -51,10 +54,13 @@ def resolve_policy_path(policy: str) -> Path:
 class PolicyRunner:
     """A validated policy artifact plus the robot facts from its metadata."""
 
-    def __init__(self, module, metadata: dict, source: str = "policy"):
+    def __init__(self, module, metadata: dict, source: str = "policy", use_act: bool = True):
         self.module = module
         self.metadata = metadata
         self.source = source
+        # encode-once + act-per-tick when the artifact declares act (and the module has it); else forward
+        methods = artifact.interface_methods(metadata)
+        self.use_act = bool(use_act) and "act" in methods and callable(getattr(module, "act", None))
         r = metadata["robot"]
         self.joint_names = tuple(r["joint_names"])
         self.default = _frozen(r["default_joint_pos"])
@@ -70,11 +76,14 @@ class PolicyRunner:
         validate_command(JointCommand(self.default, self._zero, self._zero, self.kp, self.kd))
 
     @classmethod
-    def load(cls, path: str | Path, num_threads: int = 1, freeze: bool = True) -> "PolicyRunner":
+    def load(cls, path: str | Path, num_threads: int = 1, freeze: bool = True, use_act: bool = True) -> "PolicyRunner":
         """Load and validate ``path`` (raises ``ArtifactError`` naming what differs).
 
         ``freeze`` inlines the weights into the graph (``torch.jit.freeze``):
-        same arithmetic, less interpreter work per call.
+        same arithmetic, less interpreter work per call; ``encode`` / ``act``
+        are kept (freezing keeps only ``forward`` unless told). ``use_act``
+        False runs ``forward`` per tick even when the artifact has ``act``
+        (the path of old artifacts; tests compare the two).
         """
         if num_threads > 0:
             torch.set_num_threads(num_threads)  # one thread: lowest, steadiest latency at batch 1
@@ -82,16 +91,20 @@ class PolicyRunner:
         for p in module.parameters():
             p.requires_grad_(False)  # no autograd bookkeeping at run time
         if freeze:
+            keep = [m for m in artifact.module_methods(module) if m != "forward"]
             try:
-                module = torch.jit.freeze(module.eval())
+                module = torch.jit.freeze(module.eval(), preserved_attrs=keep)
             except Exception:  # noqa: BLE001 - an unfreezable module still runs unfrozen
                 pass
-        runner = cls(module, meta, str(path))
+        runner = cls(module, meta, str(path), use_act=use_act)
         runner.check_io()
         return runner
 
     def check_io(self) -> None:
-        """One dry run per modality: the module must map the real sizes to 29 actions."""
+        """One dry run per modality: the module must map the real sizes to 29 actions, and with ``act``
+        ``act(encode(w, m), p)`` must give forward's numbers exactly (a random window and proprioception),
+        so that which path runs can never change a command."""
+        gen = torch.Generator().manual_seed(0)
         for m, i in MODALITY_INDEX.items():
             w = torch.zeros(1, layout.WINDOW_DIMS[m])
             p = torch.zeros(1, layout.PROPRIOCEPTION_DIM)
@@ -105,12 +118,41 @@ class PolicyRunner:
                     f"{self.source}: forward() returns shape {tuple(a.shape)} for modality {m!r}, "
                     f"expected (1, {robot.NUM_JOINTS})"
                 )
+            if not self.use_act:
+                continue
+            w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
+            p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
+            try:
+                with torch.no_grad():
+                    expected = self.module(w, p, i)
+                    got = self.module.act(self.module.encode(w, i), p)
+            except Exception as e:
+                raise artifact.ArtifactError(f"{self.source}: encode()/act() fail for modality {m!r}: {e}") from None
+            if tuple(got.shape) != tuple(expected.shape) or not torch.equal(got, expected):
+                raise artifact.ArtifactError(
+                    f"{self.source}: act(encode(window, {i}), proprio) differs from forward(window, proprio, {i}) "
+                    f"for modality {m!r}; the artifact's act() is not its forward pass"
+                )
 
     # ---------------------------------------------------------------- run
     def infer(self, window: torch.Tensor, proprio: torch.Tensor, modality: str) -> np.ndarray:
-        """Raw (unclipped) action (29,), float64; raises :class:`PolicyOutputError`."""
+        """Raw (unclipped) action (29,), float64, by ``forward``; raises :class:`PolicyOutputError`."""
         with torch.no_grad():
             a = self.module(window, proprio, MODALITY_INDEX[modality])
+        return self._checked(a)
+
+    def encode(self, window: torch.Tensor, modality: str) -> torch.Tensor:
+        """The latent of a reference window (only with :attr:`use_act`); depends on nothing else."""
+        with torch.no_grad():
+            return self.module.encode(window, MODALITY_INDEX[modality])
+
+    def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> np.ndarray:
+        """Raw action from a latent of :meth:`encode` — ``infer``'s numbers; raises :class:`PolicyOutputError`."""
+        with torch.no_grad():
+            a = self.module.act(latent, proprio)
+        return self._checked(a)
+
+    def _checked(self, a: torch.Tensor) -> np.ndarray:
         a = a.detach().numpy().astype(np.float64).reshape(-1)
         if a.shape != (robot.NUM_JOINTS,):
             raise PolicyOutputError(f"policy returned {a.size} values, expected {robot.NUM_JOINTS}")

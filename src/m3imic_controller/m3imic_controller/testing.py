@@ -2,18 +2,25 @@
 and reference messages built from arrays.
 
 ``make_test_artifact`` writes what ``m3imic-export`` writes — a TorchScript
-module ``forward(window (1, D_m), proprio (1, 96), modality) -> (1, 29)``
-with the real encoder / actor sizes (in → 512 → 256 → 128 → 64 latent;
-[z ‖ 96] → 512 → 256 → 128 → 29, ELU) and complete metadata — so tests and
-the benchmark exercise the node exactly as a trained policy would, without
-one existing yet. ``action_gain`` scales the output (small = calm robot);
-``modality_offset`` adds ``offset * (modality - 1)`` to every action, which
-makes the three modalities' commands clearly different (used to test that a
-modality switch blends instead of jumping).
+module ``forward(window (1, D_m), proprio (1, 96), modality) -> (1, 29)``,
+``encode(window, modality) -> (1, 64)`` and ``act(latent, proprio) -> (1, 29)``
+(``forward == act(encode(...))``) with the real encoder / actor sizes
+(in → 512 → 256 → 128 → 64 latent; [z ‖ 96] → 512 → 256 → 128 → 29, ELU)
+and complete metadata — so tests and the benchmark exercise the node
+exactly as a trained policy would, without one existing yet.
+``action_gain`` scales the output (small = calm robot); ``modality_offset``
+adds ``offset * (modality - 1)`` to every action, which makes the three
+modalities' commands clearly different (used to test that a modality switch
+blends instead of jumping): as ``act`` has no modality argument, the
+encoder then writes ``modality - 1`` into the last latent component and
+``act`` adds ``offset *`` that component. ``legacy=True`` writes an
+artifact as exported before ``act`` existed (``forward`` and ``encode``
+only, no ``interface`` entry in the metadata), to test the fallback.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -51,16 +58,40 @@ class RandomPolicy(nn.Module):
     @torch.jit.export
     def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
         if modality == 0:
-            return self.enc_robot(window)
-        if modality == 1:
-            return self.enc_human(window)
-        return self.enc_ee(window)
+            z = self.enc_robot(window)
+        elif modality == 1:
+            z = self.enc_human(window)
+        else:
+            z = self.enc_ee(window)
+        if self.modality_offset != 0.0:  # the modality tag act() turns into the offset (module docstring)
+            z = torch.cat([z[:, :-1], torch.full_like(z[:, -1:], float(modality - 1))], dim=-1)
+        return z
+
+    @torch.jit.export
+    def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
+        p = (proprio - self.obs_mean) / self.obs_std
+        a = self.action_gain * self.actor(torch.cat([latent, p], dim=-1))
+        if self.modality_offset != 0.0:
+            a = a + self.modality_offset * latent[:, -1:]
+        return a
 
     def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-        z = self.encode(window, modality)
-        p = (proprio - self.obs_mean) / self.obs_std
-        a = self.actor(torch.cat([z, p], dim=-1))
-        return self.action_gain * a + self.modality_offset * float(modality - 1)
+        return self.act(self.encode(window, modality), proprio)
+
+
+class LegacyPolicy(nn.Module):
+    """``RandomPolicy`` behind the interface of artifacts exported before ``act``: forward and encode only."""
+
+    def __init__(self, policy: RandomPolicy):
+        super().__init__()
+        self.policy = policy
+
+    @torch.jit.export
+    def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
+        return self.policy.encode(window, modality)
+
+    def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
+        return self.policy(window, proprio, modality)
 
 
 def make_test_artifact(
@@ -69,16 +100,21 @@ def make_test_artifact(
     hidden: tuple[int, ...] = (512, 256, 128),
     action_gain: float = 0.1,
     modality_offset: float = 0.0,
+    legacy: bool = False,
 ) -> Path:
-    """Write a random-weights policy artifact to ``path`` (see module docstring)."""
+    """Write a random-weights policy artifact to ``path`` (see module docstring).
+
+    The same ``seed`` gives the same weights with and without ``legacy``, so the two compute the same.
+    """
     torch.manual_seed(seed)
-    module = torch.jit.script(RandomPolicy(tuple(hidden), action_gain, modality_offset).eval())
-    artifact.save_artifact(
-        path,
-        module,
-        {"source": "m3imic_controller.testing.make_test_artifact", "seed": seed, "trained": False,
-         "action_gain": action_gain, "modality_offset": modality_offset},
-    )  # fmt: skip
+    policy = RandomPolicy(tuple(hidden), action_gain, modality_offset).eval()
+    module = torch.jit.script(LegacyPolicy(policy).eval() if legacy else policy)
+    provenance = {"source": "m3imic_controller.testing.make_test_artifact", "seed": seed, "trained": False,
+                  "action_gain": action_gain, "modality_offset": modality_offset}  # fmt: skip
+    meta = artifact.save_artifact(path, module, provenance)
+    if legacy:  # rewrite the metadata as the exporter did before it recorded the interface
+        del meta["interface"]
+        torch.jit.save(module, str(path), _extra_files={artifact.METADATA_FILE: json.dumps(meta, indent=1)})
     return Path(path)
 
 

@@ -248,3 +248,50 @@ def test_clock_jump_back_does_not_keep_an_old_reference_fresh(runner):
     loop.step(1)
     assert ctl.fresh_reference("robot", loop.t) is None
     assert ctl.sm.state is State.STANDBY
+
+
+def test_encode_on_arrival_then_act_gives_the_commands_of_forward(switch_artifact_path):
+    """Two controllers on the same artifact, one running forward per tick (the path of artifacts without
+    act) and one encoding each window on arrival and running act per tick, fed the same moving robot
+    state and moving references of all three modalities through ramp, tracking and two blended modality
+    switches: every command is bit-identical."""
+    ee_pos, ee_quat = testing.default_ee_pose()
+
+    def refs(t):
+        s = 0.05 * np.sin(7.0 * t)  # every window differs from the last one
+        return {
+            "robot": testing.robot_reference_msg(t, np.tile(robot.DEFAULT_JOINT_POS + s, (10, 1))),
+            "human": testing.human_reference_msg(t, np.full((10, 21, 3), s)),
+            "ee": testing.ee_reference_msg(t, np.tile(ee_pos + s, (10, 1, 1)), np.tile(ee_quat, (10, 1, 1))),
+        }
+
+    def run(use_act):
+        r = PolicyRunner.load(switch_artifact_path, use_act=use_act)
+        assert r.use_act is use_act
+        ctl = make(r, modality="robot", ramp_duration=0.2, blend_duration=0.2, modality_blend_duration=0.2)
+        out, t = [], 0.0
+        for k in range(120):
+            q = robot.DEFAULT_JOINT_POS + 0.03 * np.sin(0.3 * k + np.arange(29))
+            ctl.on_joint_state(NAMES, q, 0.1 * np.cos(0.2 * k + np.arange(29)), t)
+            ctl.on_imu((0.01 * np.sin(0.1 * k), 0.0, 0.0, 1.0), (0.02, -0.01, 0.03 * np.cos(0.1 * k)), t)
+            if k >= 10:
+                for m, msg in refs(t).items():
+                    assert ctl.on_reference(m, msg, t) == ""
+            if k in (40, 80):
+                ok, msg = ctl.set_modality("human" if k == 40 else "ee", t)
+                assert ok, msg
+            res = ctl.tick(t)
+            out.append((res.state, None if res.command is None else res.command.position.copy()))
+            t += DT
+        return ctl, out
+
+    ctl_new, new = run(True)
+    ctl_old, old = run(False)
+    assert ctl_new._latents and not ctl_old._latents  # the act path did run (and the other did not)
+    states = [s for s, _ in new]
+    assert states == [s for s, _ in old] and states[-1] is State.TRACKING and ctl_new.modality == "ee"
+    assert states.count(State.TRACKING) > 80
+    for (_, a), (_, b) in zip(new, old):
+        assert (a is None and b is None) or np.array_equal(a, b)
+    P = np.array([c for s, c in new if s is State.TRACKING])
+    assert np.abs(np.diff(P, axis=0)).max() > 1e-3  # the commands move: the comparison is not of constants

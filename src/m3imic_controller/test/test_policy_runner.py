@@ -99,6 +99,63 @@ def test_action_command_is_training_target_map_bit_for_bit(runner):
     np.testing.assert_array_equal(a, np.ones(29))  # the action itself is not written into
 
 
+def test_encode_then_act_equals_forward_for_every_modality(artifact_path, switch_artifact_path):
+    """The per-tick path of an artifact with act() gives forward's numbers bit for bit, frozen or not."""
+    gen = torch.Generator().manual_seed(3)
+    for path in (artifact_path, switch_artifact_path):
+        assert artifact.read_metadata(path)["interface"]["methods"] == ["forward", "encode", "act"]
+        for freeze in (True, False):
+            r = PolicyRunner.load(path, freeze=freeze)
+            assert r.use_act
+            for m in layout.MODALITIES:
+                w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
+                p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
+                z = r.encode(w, m)
+                assert z.shape == (1, layout.LATENT_DIM)
+                a = r.act(z, p)
+                assert a.shape == (29,) and np.array_equal(a, r.infer(w, p, m))
+    # the switch artifact's modalities still differ by its offset through act()
+    r = PolicyRunner.load(switch_artifact_path)
+    w, p = torch.zeros(1, layout.WINDOW_DIMS["robot"]), torch.zeros(1, 96)
+    z_robot = r.encode(w, "robot")
+    assert float(np.abs(r.act(z_robot, p) - r.infer(torch.zeros(1, layout.WINDOW_DIMS["human"]), p, "human")).min()) > 0.5
+
+
+def test_legacy_artifact_without_act_loads_and_runs_forward(tmp_path, runner):
+    """An artifact exported before act() (no interface entry) still runs, via forward, with the same numbers."""
+    from m3imic_controller.testing import make_test_artifact
+
+    old = make_test_artifact(tmp_path / "legacy.pt", seed=0, action_gain=0.1, legacy=True)  # = artifact_path's weights
+    assert "interface" not in artifact.read_metadata(old)
+    r = PolicyRunner.load(old)
+    assert not r.use_act and not hasattr(r.module, "act")
+    assert runner.use_act
+    for m in layout.MODALITIES:
+        w, p = torch.randn(1, layout.WINDOW_DIMS[m]), torch.randn(1, 96)
+        assert np.array_equal(r.infer(w, p, m), runner.act(runner.encode(w, m), p))
+    assert not PolicyRunner.load(runner.source, use_act=False).use_act  # forced forward path
+
+
+def test_act_that_is_not_the_forward_pass_is_refused(tmp_path):
+    class Inconsistent(torch.nn.Module):
+        def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
+            return proprio[:, :29] * 0.1
+
+        @torch.jit.export
+        def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
+            return window[:, :64]
+
+        @torch.jit.export
+        def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
+            return proprio[:, :29] * 0.1 + latent[:, :29]
+
+    p = tmp_path / "inconsistent.pt"
+    artifact.save_artifact(p, torch.jit.script(Inconsistent()), {"note": "act != forward"})
+    with pytest.raises(artifact.ArtifactError, match=r"act\(encode\(window, 0\), proprio\) differs from forward"):
+        PolicyRunner.load(p)
+    assert not PolicyRunner.load(p, use_act=False).use_act  # forward alone is fine
+
+
 def test_non_finite_policy_output_raises(runner):
     class NaNPolicy(torch.nn.Module):
         def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
@@ -123,10 +180,13 @@ def test_the_training_export_loads_and_runs(tmp_path):
     ).eval()  # fmt: skip
     p = tmp_path / "exported.pt"
     artifact.save_artifact(p, export.scripted_policy(actor), {"note": "untrained export"})
+    assert artifact.read_metadata(p)["interface"]["methods"] == ["forward", "encode", "act"]
     r = PolicyRunner.load(p)
+    assert r.use_act
     for m in layout.MODALITIES:
         w, pr = torch.randn(1, layout.WINDOW_DIMS[m]), torch.randn(1, 96)
         a = r.infer(w, pr, m)
+        assert np.array_equal(r.act(r.encode(w, m), pr), a)
         with torch.no_grad():
             expected = export.scripted_policy(actor)(w, pr, layout.MODALITIES.index(m))
         np.testing.assert_allclose(a, expected.numpy().reshape(-1), rtol=1e-5, atol=1e-6)

@@ -8,11 +8,20 @@
   proprioceptive values; normalisation is inside the module. ``action`` is
   the unclipped policy output (29, SDK order); the joint target is
   ``default + action_scale * clip(action, +/- action_clip)``.
-* ``encode(window, modality: int) -> z`` (64-d latent), for diagnostics.
+* ``encode(window, modality: int) -> z`` (64-d latent).
+* optionally ``act(z, proprio) -> action``: the normaliser and actor on
+  ``[z || proprio]``, so that ``forward(w, p, m) == act(encode(w, m), p)``.
+  The latent depends only on the reference window, so a deployment can
+  encode each window once when it arrives and run only ``act`` per control
+  tick. Artifacts written before ``act`` existed have no ``interface``
+  entry and are run through ``forward``.
 
 and a ``metadata.json`` extra file holding the robot facts
 (:func:`m3imic_core.robot.robot_facts`), the observation layout
-(:func:`m3imic_core.layout.layout_metadata`) and training provenance.
+(:func:`m3imic_core.layout.layout_metadata`), the ``interface`` —
+``{"methods": [...]}``, the methods the module exports (recorded by
+:func:`save_artifact` from the module itself; absent in old artifacts,
+which means ``forward`` and ``encode``) — and training provenance.
 :func:`validate_metadata` compares them with this code's facts and refuses a
 mismatch, naming every field that differs — deployment never runs a policy
 trained for another joint order, gain set or window.
@@ -31,6 +40,10 @@ from m3imic_core import layout, robot
 
 METADATA_FILE = "metadata.json"
 ARTIFACT_VERSION = 1
+# The methods an artifact may export, and those of one without an ``interface`` entry (written
+# before ``act`` existed; still version 1: the entry only adds, it changes nothing that was there).
+KNOWN_METHODS = ("forward", "encode", "act")
+LEGACY_METHODS = ("forward", "encode")
 
 
 class ArtifactError(RuntimeError):
@@ -82,17 +95,45 @@ def validate_metadata(meta: dict[str, Any], source: str = "policy") -> None:
     problems: list[str] = []
     for key, exp in expected_metadata().items():
         _diff(exp, meta.get(key), key, problems)
+    try:
+        interface_methods(meta)
+    except ArtifactError as e:
+        problems.append(str(e))
     if problems:
         shown = "\n  ".join(problems[:20])
         more = f"\n  ... and {len(problems) - 20} more" if len(problems) > 20 else ""
         raise ArtifactError(f"{source}: metadata does not match this robot/stack:\n  {shown}{more}")
 
 
+def interface_methods(meta: dict[str, Any]) -> tuple[str, ...]:
+    """The methods the artifact declares (``interface.methods``); an old artifact without the entry:
+    ``forward`` and ``encode``. Raises :class:`ArtifactError` for a malformed entry (not a list of
+    names, or without ``forward``)."""
+    iface = meta.get("interface")
+    if iface is None:
+        return LEGACY_METHODS
+    methods = iface.get("methods") if isinstance(iface, dict) else None
+    if not isinstance(methods, list) or not all(isinstance(m, str) for m in methods):
+        raise ArtifactError(f"interface: expected {{'methods': [names]}}, the artifact has {iface!r}")
+    if "forward" not in methods:
+        raise ArtifactError(f"interface.methods: {methods!r} lacks 'forward', which every artifact must have")
+    return tuple(methods)  # names this stack does not know (a newer exporter's additions) are ignored by users
+
+
+def module_methods(module) -> list[str]:
+    """The :data:`KNOWN_METHODS` a (scripted) module has, in that order."""
+    return [m for m in KNOWN_METHODS if callable(getattr(module, m, None))]
+
+
 def save_artifact(path: str | os.PathLike, module, provenance: dict[str, Any]) -> dict[str, Any]:
-    """Write a scripted ``module`` with full metadata to ``path`` atomically."""
+    """Write a scripted ``module`` with full metadata to ``path`` atomically.
+
+    ``interface.methods`` is read off the module, so the metadata cannot claim a method it lacks.
+    """
     import torch
 
-    meta = {"artifact_version": ARTIFACT_VERSION, **expected_metadata(), "provenance": provenance}
+    meta = {"artifact_version": ARTIFACT_VERSION, **expected_metadata(),
+            "interface": {"methods": module_methods(module)}, "provenance": provenance}  # fmt: skip
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(suffix=".pt", dir=path.parent)
@@ -136,6 +177,9 @@ def load_artifact(path: str | os.PathLike):
     validate_metadata(meta, str(path))
     module = torch.jit.load(str(path), map_location="cpu")
     module.eval()
+    missing = [m for m in interface_methods(meta) if not callable(getattr(module, m, None))]
+    if missing:
+        raise ArtifactError(f"{path}: metadata declares interface methods {missing} the module does not have")
     return module, meta
 
 

@@ -88,3 +88,36 @@ def test_artifact_bad_files(tmp_path):
     with pytest.raises(artifact.ArtifactError, match="not a TorchScript policy"):
         artifact.load_artifact(bad)
     assert robot.NUM_JOINTS == 29
+
+
+class _WithAct(_Tiny):
+    @torch.jit.export
+    def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
+        return proprio[:, :29] * 0.0
+
+
+def test_artifact_interface_is_recorded_from_the_module_and_checked(tmp_path):
+    import json
+
+    p, q = tmp_path / "act.pt", tmp_path / "old.pt"
+    assert artifact.save_artifact(p, torch.jit.script(_WithAct()), {})["interface"] == {"methods": ["forward", "encode", "act"]}
+    artifact.save_artifact(q, torch.jit.script(_Tiny()), {})
+    assert artifact.read_metadata(q)["interface"] == {"methods": ["forward", "encode"]}
+    mod, meta = artifact.load_artifact(p)
+    assert artifact.interface_methods(meta) == ("forward", "encode", "act") and hasattr(mod, "act")
+    # an artifact from before the entry existed: forward and encode, still loads
+    meta = artifact.read_metadata(q)
+    del meta["interface"]
+    assert artifact.interface_methods(meta) == artifact.LEGACY_METHODS
+    artifact.validate_metadata(meta)
+    # metadata claiming act on a module without it is refused, naming the method
+    meta["interface"] = {"methods": ["forward", "encode", "act"]}
+    torch.jit.save(torch.jit.script(_Tiny()), str(q), _extra_files={artifact.METADATA_FILE: json.dumps(meta)})
+    with pytest.raises(artifact.ArtifactError, match=r"interface methods \['act'\]"):
+        artifact.load_artifact(q)
+    for bad in ({"methods": "act"}, ["act"], {"methods": ["encode", "act"]}):
+        meta["interface"] = bad
+        with pytest.raises(artifact.ArtifactError, match="interface"):
+            artifact.validate_metadata(meta)
+    meta["interface"] = {"methods": ["forward", "act", "something_newer"]}  # a newer exporter's addition
+    assert "something_newer" in artifact.interface_methods(meta)

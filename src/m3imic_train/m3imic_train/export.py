@@ -2,9 +2,11 @@
 
 The artifact (``m3imic_core.artifact``) is a TorchScript module of
 :class:`m3imic_train.models.DeployedPolicy` — the three modality encoders,
-the proprioception normaliser and the actor mean — with ``metadata.json``
-inside: the robot facts and observation layout this code was trained with,
-plus provenance (checkpoint, iteration, dataset, config).
+the proprioception normaliser and the actor mean; methods ``forward``,
+``encode`` and ``act`` — with ``metadata.json`` inside: the robot facts and
+observation layout this code was trained with, the interface (the methods
+the module exports, so a deployment knows it may call ``act``), plus
+provenance (checkpoint, iteration, dataset, config).
 """
 
 from __future__ import annotations
@@ -79,7 +81,11 @@ def export(checkpoint: str | Path, out: str | Path) -> dict:
     }
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
-        return artifact.save_artifact(out, scripted_policy(actor), provenance)
+        module = scripted_policy(actor)
+    missing = {"forward", "encode", "act"} - set(artifact.module_methods(module))
+    if missing:  # the policy node runs act() per tick when the artifact declares it: never ship one without
+        raise RuntimeError(f"scripted DeployedPolicy lacks {sorted(missing)}")
+    return artifact.save_artifact(out, module, provenance)
 
 
 def write_warm_start(checkpoint: str | Path, out: str | Path) -> Path:

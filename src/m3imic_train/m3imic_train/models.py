@@ -140,6 +140,10 @@ class DeployedPolicy(nn.Module):
 
     ``forward(window, proprio, modality)`` with ``modality`` an index into
     ``layout.MODALITIES``; scripted with TorchScript by ``m3imic-export``.
+    ``encode(window, modality)`` gives the latent and ``act(latent, proprio)``
+    the normaliser + actor mean on ``[z || proprio]``; ``forward`` is exactly
+    ``act(encode(...), proprio)`` (the same operations), so a deployment may
+    encode a reference window once on arrival and run only ``act`` per tick.
     """
 
     def __init__(self, actor: M3imicActor):
@@ -163,6 +167,9 @@ class DeployedPolicy(nn.Module):
             return self.enc_ee(window)
         raise ValueError("modality index must be 0 (robot), 1 (human) or 2 (ee)")
 
+    @torch.jit.export
+    def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.normalizer(torch.cat([latent, proprio], dim=-1)))
+
     def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-        z = self.encode(window, modality)
-        return self.mlp(self.normalizer(torch.cat([z, proprio], dim=-1)))
+        return self.act(self.encode(window, modality), proprio)

@@ -90,8 +90,12 @@ def test_short_run_resume_and_export(tmp_path):
     for i, m in enumerate(layout.MODALITIES):
         actor.modality = m
         expected = actor(obs)
-        got = policy(obs[{"robot": "ref_robot", "human": "ref_human", "ee": "ref_ee"}[m]], obs["proprio"], i)
+        window = obs[{"robot": "ref_robot", "human": "ref_human", "ee": "ref_ee"}[m]]
+        got = policy(window, obs["proprio"], i)
         torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
+        # act() on encode()'s latent is the forward pass, bit for bit (the node encodes once per window)
+        assert torch.equal(policy.act(policy.encode(window, i), obs["proprio"]), got)
+    assert meta["interface"]["methods"] == ["forward", "encode", "act"]
     env.close()
 
 
