@@ -213,6 +213,11 @@ class PolicyNode(Node):
         self.held_timeouts = 0
         if self._ref_wait > 0:
             self.create_timer(0.005, self._release_held_tick, clock=self._steady)
+        # lockstep: the sim-time timer's first tick is one period after the clock's start, and a tick that
+        # found no robot state commanded nothing; a lockstep sim standing at that instant (its start, or
+        # paused for a run's start gate) would then advance its first period damped. The instant is ticked
+        # once its inputs are there (robot state; when enabled, the fresh reference too).
+        self._unticked: float | None = 0.0 if self._ref_wait > 0 else None
         self.get_logger().info(
             f"policy {path} ({self.runner.metadata.get('provenance', {})}), modality {self.ctl.modality}, "
             f"{1.0 / self.period:.0f} Hz on the {'sim' if self.get_parameter('use_sim_time').value else 'wall'} clock; "
@@ -251,12 +256,14 @@ class PolicyNode(Node):
         err = self.ctl.on_joint_state(msg.name, msg.position, msg.velocity, self.now())
         if err:
             self.warn(f"dropped: {err}")
+        self._tick_unticked_instant()
 
     def on_imu(self, msg: Imu) -> None:
         o, w = msg.orientation, msg.angular_velocity
         err = self.ctl.on_imu((o.x, o.y, o.z, o.w), (w.x, w.y, w.z), self.now())
         if err:
             self.warn(f"dropped: {err}")
+        self._tick_unticked_instant()
 
     def on_reference(self, modality: str, msg) -> None:
         err = self.ctl.on_reference(modality, msg, self.now())
@@ -264,6 +271,21 @@ class PolicyNode(Node):
             self.warn(f"dropped: {err}")
         if self._held_since is not None and not self.ctl.waits_for_reference(self.now(), self.period):
             self._run_held_tick()
+        self._tick_unticked_instant()
+
+    def _tick_unticked_instant(self) -> None:
+        """Lockstep: tick the clock instant that has no command yet (see ``_unticked``) once the robot
+        state is there and — enabled — the fresh reference of the active modality too (so which command
+        the instant gets does not depend on which input arrived first)."""
+        now = self.now()
+        if self._unticked is None or now != self._unticked or self._held_since is not None:
+            return
+        if self.ctl.robot_state() is None:
+            return
+        if self.ctl.sm.enabled and self.ctl.fresh_reference(self.ctl.modality, now) is None:
+            return
+        self._unticked = None
+        self.on_tick()
 
     def on_estop_topic(self, msg: Bool) -> None:
         ok, text = self.ctl.set_estop(self.now(), "topic", bool(msg.data))
@@ -336,6 +358,8 @@ class PolicyNode(Node):
         res = self.ctl.tick(now)
         if res.command is not None:
             self.pub_cmd.publish(self._command_msg(res.command, now))
+        if self._ref_wait > 0:  # lockstep: an instant without a command is ticked again when inputs arrive
+            self._unticked = now if res.command is None else None
         compute = time.perf_counter() - t0
         # statistics (node clock periods: wall, or sim time under use_sim_time)
         if self._last_tick is not None:

@@ -207,6 +207,9 @@ class SimNode(Node):
             self.get_logger().error(res.message)
             return res
         self._reset_pending_publish = True
+        # a command counted before the reset aimed at the old state (the sim dropped it: DAMPING until
+        # the next one); it must not advance the reset state in lockstep
+        self._commands_in_period = 0
         res.success = True
         res.message = "reset to the default pose" if req.to_default else "reset to the given pose"
         res.message += "; DAMPING until the next valid command"
@@ -371,21 +374,25 @@ class SimNode(Node):
                 ex.spin_once(timeout_sec=min(remaining, _WAIT_CHUNK_S))
 
     def _run_lockstep(self, ex: SingleThreadedExecutor) -> None:
+        """One control period per command. A command received while paused is kept (the sim already
+        applies it, validated, as its latest command) and counts for the first period after the resume:
+        the policy sent it for the paused instant and sends nothing more until the clock moves, so
+        forgetting it would cost a damped idle advance at the start of every run."""
         c, sim = self.cfg, self.sim
         self.publish_state()  # the initial state, so a policy can start
         self.publish_clock()
+        self._commands_in_period = 0
         while self.alive():
-            self._commands_in_period = 0
             idle_deadline = time.monotonic() + c.lockstep_idle_timeout
             repeat_at = time.monotonic() + _LOCKSTEP_REPEAT_S
             while (
-                self._commands_in_period == 0
+                (self._commands_in_period == 0 or sim.paused)
                 and not self._reset_pending_publish
                 and (remaining := idle_deadline - time.monotonic()) > 0
                 and self.alive()
             ):
                 ex.spin_once(timeout_sec=min(remaining, _WAIT_CHUNK_S))
-                if time.monotonic() >= repeat_at and self._commands_in_period == 0:
+                if time.monotonic() >= repeat_at and (self._commands_in_period == 0 or sim.paused):
                     repeat_at += _LOCKSTEP_REPEAT_S
                     self.repeat_state()  # best-effort sensor topics keep no history
                     self.publish_clock()
@@ -393,15 +400,16 @@ class SimNode(Node):
                 break
             if self._reset_pending_publish:  # show the reset state at once
                 self._reset_pending_publish = False
-                if self._commands_in_period == 0:
+                if self._commands_in_period == 0 or sim.paused:
                     self.publish_state()
                     self.publish_clock()
                     continue
             if sim.paused:
-                continue
+                continue  # a command received while paused stays counted for the first period after
             if self._commands_in_period == 0:
                 sim.enter_damping(f"lockstep: no command for {c.lockstep_idle_timeout:g} s wall clock")
                 self._idle_advances += 1
+            self._commands_in_period = 0  # (before publishing: a command for the next period counts)
             sim.step_control_period()
             self.publish_state()
             self.publish_clock()

@@ -179,6 +179,39 @@ def test_lockstep_without_commands_advances_in_damping(ros_graph, start_node):
     assert ros_graph.spin_until(lambda: pol.status[-1].mode == "PD", 5.0)
 
 
+def test_lockstep_command_received_while_paused_drives_the_first_period_after_resume(ros_graph, start_node):
+    """A policy sends its command for the paused instant (the start gate) and nothing more until the
+    clock moves: that command must drive the first period after the resume, in PD, at once — not be
+    forgotten until the idle timeout advances the robot one period damped."""
+    idle = 20.0
+    start_node("m3imic_sim", "sim_node",
+               parameters={"clock_mode": "lockstep", "lockstep_idle_timeout": idle, "hold_base": True})  # fmt: skip
+    pol = Policy(ros_graph)
+    pol.wait_ready()
+    knee0 = pol.step(hold_command()).position[robot.JOINT_NAMES.index("left_knee_joint")]
+    pause = pol.node.create_client(SetBool, "/sim/pause")
+    assert ros_graph.call(pause, SetBool.Request(data=True)).success
+    t0 = pol.now()
+    n = pol.latest_status().commands_received
+    knee = robot.JOINT_NAMES.index("left_knee_joint")
+    q = robot.DEFAULT_JOINT_POS.copy()
+    q[knee] += 0.5  # a target far from the pose: the knee's motion shows which command drove the period
+    pol.pub.publish(hold_command(q))
+    assert ros_graph.spin_until(lambda: pol.status[-1].commands_received == n + 1 and pol.status[-1].mode == "PAUSED", 10.0)
+    ros_graph.spin_for(0.3)
+    assert pol.now() == t0, "a paused sim must not advance on a command"
+    assert ros_graph.call(pause, SetBool.Request(data=False)).success
+    assert ros_graph.spin_until(lambda: pol.now() > t0 + 1e-9, idle / 2), "the command sent while paused was dropped"
+    assert pol.now() == pytest.approx(t0 + robot.CONTROL_DT, abs=1e-6)
+    js = pol.state_at(pol.now())
+    # (one period toward +0.5 rad moves the held robot's knee ~0.07 rad; holding or damping: ~0)
+    assert js.position[knee] - knee0 > 0.03, "the period was not driven by the command sent while paused"
+    assert ros_graph.spin_until(lambda: pol.status[-1].mode == "PD" and "idle advances 0" in pol.status[-1].message, 5.0)
+    ros_graph.spin_for(0.5)
+    assert pol.now() == pytest.approx(t0 + robot.CONTROL_DT, abs=1e-6), "one command is one period"
+    assert pol.status[-1].commands_received == n + 1
+
+
 @pytest.mark.parametrize(
     "params, words",
     [
