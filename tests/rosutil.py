@@ -27,7 +27,6 @@ stays the same either way (the re-exec is an ``execve``).
 
 from __future__ import annotations
 
-import fcntl
 import itertools
 import os
 import signal
@@ -39,9 +38,30 @@ from typing import Callable, Iterable
 REPO_ROOT = Path(__file__).resolve().parents[1]
 INSTALL_DIR = Path(os.environ.get("M3IMIC_INSTALL", REPO_ROOT / "install"))
 
-DOMAIN_MIN, DOMAIN_MAX = 1, 101  # Linux-safe ROS 2 domain ids (port ranges)
-_LOCK_DIR = Path(os.environ.get("M3IMIC_DOMAIN_LOCK_DIR", "/tmp"))
 _counter = itertools.count()
+
+
+def _load_bringup_module(name: str):
+    """``m3imic_bringup.<name>`` loaded from its source file. ``ros_args`` (``-p name:=value``) and
+    ``ros_domain`` (domain lease, isolated environment) are the one definition the stack runner uses
+    too; both are dependency-free, so every package's tests can use them under ``colcon test`` without
+    depending on m3imic_bringup being built or on the path."""
+    import importlib.util
+    import sys
+
+    key = f"m3imic_bringup_{name}"
+    if key not in sys.modules:
+        spec = importlib.util.spec_from_file_location(key, REPO_ROOT / "src" / "m3imic_bringup" / "m3imic_bringup" / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules[key] = module
+    return sys.modules[key]
+
+
+ros_domain = _load_bringup_module("ros_domain")
+DOMAIN_MIN, DOMAIN_MAX = ros_domain.DOMAIN_MIN, ros_domain.DOMAIN_MAX
+DomainLease = ros_domain.DomainLease  # a ROS_DOMAIN_ID no other run on this machine holds
+isolated_env = ros_domain.isolated_env  # that domain, localhost only, unbuffered node output
 
 
 # --------------------------------------------------------------- skipping ---
@@ -88,59 +108,6 @@ def require_workspace(packages: Iterable[str] = ("m3imic_msgs",)) -> None:
 
 
 # -------------------------------------------------------------- domain ids ---
-class DomainLease:
-    """Holds a ROS_DOMAIN_ID for this process until released.
-
-    Ids are tried starting from one derived from the pid and a per-process
-    counter; an id is taken when its lock file can be flock-ed exclusively, so
-    concurrent pytest runs (other engineers, CI) never share a graph.
-    """
-
-    def __init__(self) -> None:
-        span = DOMAIN_MAX - DOMAIN_MIN + 1
-        start = (os.getpid() * 7 + next(_counter) * 13) % span
-        for k in range(span):
-            dom = DOMAIN_MIN + (start + k) % span
-            path = _LOCK_DIR / f"m3imic-ros-domain-{dom}.lock"
-            fd = os.open(path, os.O_CREAT | os.O_RDWR, 0o666)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                os.close(fd)
-                continue
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-            self.domain_id = dom
-            self._fd = fd
-            return
-        raise RuntimeError("no free ROS_DOMAIN_ID in 1..101 (too many concurrent ROS tests?)")
-
-    def release(self) -> None:
-        if self._fd is not None:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = None
-
-    def __enter__(self) -> "DomainLease":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.release()
-
-
-def isolated_env(domain_id: int, base: dict | None = None) -> dict:
-    """Environment for a ROS process on its own domain, localhost only."""
-    env = dict(os.environ if base is None else base)
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; conflicts with the above
-    env.pop("ROS_STATIC_PEERS", None)
-    env["PYTHONUNBUFFERED"] = "1"  # node logs reach the log file as they happen
-    env.setdefault("RCUTILS_LOGGING_BUFFERED_STREAM", "0")
-    env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-    return env
-
-
 # ---------------------------------------------------------- in-test nodes ---
 class RosGraph:
     """An rclpy context on one domain, an executor and the test's own nodes."""
@@ -322,22 +289,6 @@ class NodeProcess:
         self.stop()
 
 
-def _load_ros_args():
-    """``m3imic_bringup.ros_args`` — the one definition of ``-p name:=value`` that the stack runner uses
-    too — loaded from its source file: it is dependency-free, and so every package's tests can use it
-    under ``colcon test`` without depending on m3imic_bringup being built or on the path."""
-    import importlib.util
-    import sys
-
-    name = "m3imic_bringup_ros_args"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, REPO_ROOT / "src" / "m3imic_bringup" / "m3imic_bringup" / "ros_args.py")
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        sys.modules[name] = module
-    return sys.modules[name]
-
-
-ros_args = _load_ros_args()
+ros_args = _load_bringup_module("ros_args")
 param_literal = ros_args.param_literal  # a value as `-p name:=value` expects it (YAML)
 param_args = ros_args.param_args  # ["-p", "name:=value", ...]

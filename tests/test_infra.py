@@ -1,6 +1,7 @@
 """The workspace infrastructure itself: the lock file, the test summary, the
 ROS domain leases. None of this needs ROS."""
 
+import os
 import re
 import subprocess
 import sys
@@ -103,6 +104,22 @@ def test_domain_leases_are_exclusive(tmp_path):
         assert subprocess.run([sys.executable, "-c", code]).returncode == 7
     # released on exit: now another process can take it
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+def test_domain_helpers_are_the_stack_runners():
+    """tests/rosutil.py and the stack runner (m3imic-demo, m3imic-parity) share m3imic_bringup.ros_domain:
+    one definition, the same lock files, so a demo and a test never take the same domain."""
+    import inspect
+
+    src = rosutil.REPO_ROOT / "src/m3imic_bringup/m3imic_bringup/ros_domain.py"
+    assert Path(rosutil.ros_domain.__file__) == src
+    assert rosutil.DomainLease is rosutil.ros_domain.DomainLease and rosutil.isolated_env is rosutil.ros_domain.isolated_env
+    stack = pytest.importorskip("m3imic_bringup.stack", reason="m3imic_bringup not built/sourced")
+    assert Path(inspect.getfile(stack.DomainLease)).resolve() == src.resolve()
+    assert Path(inspect.getfile(stack.isolated_env)).resolve() == src.resolve()
+    with stack.DomainLease() as a, rosutil.DomainLease() as b:  # two loaded copies, the same locks
+        assert a.domain_id != b.domain_id
+        assert rosutil.ros_domain.lock_path(a.domain_id).read_text().strip() == str(os.getpid())
 
 
 def test_isolated_env_is_localhost_only():

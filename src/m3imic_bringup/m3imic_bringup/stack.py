@@ -35,7 +35,6 @@ own ROS domain per test).
 
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
@@ -52,6 +51,7 @@ from m3imic_core import rotations as rot
 from .clips import ReferenceClip
 from .recorder import RobotSample, TrackingRecorder
 from .ros_args import param_args
+from .ros_domain import DomainLease, isolated_env  # noqa: F401 - part of this module's API (demo, parity)
 
 MODALITIES = ("robot", "human", "ee")
 REFERENCE_NODES = {"robot": "joint_replay_node", "human": "smplx_node", "ee": "mocap_ee_node"}
@@ -164,39 +164,6 @@ class NodeProcess:
         if not self._log.closed:
             self._log.close()
         return rc
-
-
-class DomainLease:
-    """A ROS_DOMAIN_ID no other M3imic run on this machine holds (same lock files as tests/rosutil.py)."""
-
-    def __init__(self, lo: int = 1, hi: int = 101) -> None:
-        span = hi - lo + 1
-        start = (os.getpid() * 7) % span
-        for k in range(span):
-            dom = lo + (start + k) % span
-            fd = os.open(f"/tmp/m3imic-ros-domain-{dom}.lock", os.O_CREAT | os.O_RDWR, 0o666)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                os.close(fd)
-                continue
-            self.domain_id, self._fd = dom, fd
-            return
-        raise RuntimeError(f"no free ROS_DOMAIN_ID in {lo}..{hi}")
-
-    def release(self) -> None:
-        if self._fd is not None:
-            fcntl.flock(self._fd, fcntl.LOCK_UN)
-            os.close(self._fd)
-            self._fd = None
-
-
-def isolated_env(domain_id: int) -> dict:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain_id)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env.pop("ROS_LOCALHOST_ONLY", None)
-    return env
 
 
 # -------------------------------------------------------------- monitor ---
