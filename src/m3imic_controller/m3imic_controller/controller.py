@@ -25,9 +25,12 @@ steps until it settles, at most WAIT → RAMP → STANDBY → TRACKING.
 
 The policy's modality encoder depends only on the reference window: with
 an artifact that exports ``act`` the window's latent is computed once, when
-the reference arrives (``on_reference``, next to the window itself), and a
-tick runs only the proprioception and ``act(latent, proprio)`` — exactly the
-numbers of ``forward`` (checked at load and tested). The controller is not
+the reference arrives (``on_reference``, next to the window itself; for the
+modalities in use — the active one, and the old one during a switch fade —
+others when a switch makes them active), and a tick runs only the
+proprioception and ``act(latent, proprio)`` — exactly the numbers of
+``forward`` (checked at load and tested). A window not encoded yet is
+encoded by the tick that needs it (cached per reference message). The controller is not
 thread-safe and need not be: the node calls it from one executor thread
 (``rclpy.spin``: reference callbacks and ticks never overlap).
 
@@ -174,9 +177,15 @@ class PolicyController:
             return self.last_problem
         self.refs[modality] = ref
         self.obs.window(ref)  # compute the window on arrival, not in the control tick
-        if self.runner.use_act:
+        if self.runner.use_act and modality in self._modalities_in_use():
             self._latent(ref)  # and its latent: the encoder runs once per window, not per tick
         return ""
+
+    def _modalities_in_use(self) -> tuple[str, ...]:
+        """The modalities a tick runs the policy for: the active one, and the old one while a switch fades.
+        Only their windows are encoded on arrival (a reference node of another modality costs no encoder
+        work); a switch encodes the new modality's newest window when it is made."""
+        return (self.modality,) if self._switch is None else (self.modality, self._switch[0])
 
     def _latent(self, ref: ri.ReferenceWindow):
         """The encoder's latent of ``ref``'s window, cached per reference (computed on arrival)."""
@@ -246,6 +255,9 @@ class PolicyController:
             self._switch = None
             msg = f"modality {modality} (not tracking: takes effect when tracking starts)"
         self.modality = modality
+        ref = self.refs.get(modality)
+        if self.runner.use_act and ref is not None:
+            self._latent(ref)  # its newest window, encoded now rather than in the next tick
         return True, msg
 
     # ------------------------------------------------------------------ tick

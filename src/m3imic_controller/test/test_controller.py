@@ -295,3 +295,18 @@ def test_encode_on_arrival_then_act_gives_the_commands_of_forward(switch_artifac
         assert (a is None and b is None) or np.array_equal(a, b)
     P = np.array([c for s, c in new if s is State.TRACKING])
     assert np.abs(np.diff(P, axis=0)).max() > 1e-3  # the commands move: the comparison is not of constants
+
+
+def test_only_the_windows_in_use_are_encoded_on_arrival(artifact_path):
+    """A reference node of another modality costs no encoder work; a switch encodes the new window."""
+    r = PolicyRunner.load(artifact_path)
+    calls = []
+    encode = r.encode
+    r.encode = lambda window, modality: calls.append(modality) or encode(window, modality)
+    ctl = make(r, modality="robot")
+    for m in ("robot", "human", "ee"):
+        assert ctl.on_reference(m, ref_msg(m, 0.0), 0.0) == ""
+    assert calls == ["robot"]
+    assert ctl.set_modality("ee", 0.0)[0]  # not tracking: at once
+    assert calls == ["robot", "ee"]
+    assert ctl.on_reference("robot", ref_msg("robot", 0.02), 0.02) == "" and calls == ["robot", "ee"]
