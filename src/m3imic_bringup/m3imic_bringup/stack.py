@@ -444,19 +444,18 @@ class StackRun:
         clock, ``reference_age`` the age of its newest reference of the active modality (-1: none).
         While the sim stands still the reference node re-sends its window on every repeated
         ``/clock``, so this becomes true without the clock moving. The monitor must have the window
-        too: the recorder's clip frame 0 is its stamp. In lockstep the policy's command for the
-        paused instant must be there as well (the policy node ticks that instant once it has robot
-        state and the window; the sim keeps it for the first period after the resume), so the
-        first period is the policy's whatever the load — not a damped idle advance.
+        too: the recorder's clip frame 0 is its stamp. (In lockstep the policy node also commands the
+        paused instant once it has robot state and the window, and the sim applies that command in the
+        first period after the resume. The gate does not wait for that command: one published before
+        the policy's publisher has matched its subscribers is lost, and then the sim's idle advance
+        moves the robot on instead — waiting would not bring it back.)
         """
         m = self.monitor
         st = m.policy_status
         if st is None or m.clock is None or m.references == 0:
             return False
         on_clock = abs(st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec - m.clock) < 1e-6
-        if not (on_clock and 0.0 <= st.reference_age < 0.5 * robot.CONTROL_DT):
-            return False
-        return self.cfg.clock_mode != "lockstep" or any(abs(t - m.clock) < 1e-6 for t, _ in m.command_log[-5:])
+        return on_clock and 0.0 <= st.reference_age < 0.5 * robot.CONTROL_DT
 
     def wait_for_policy_reference(self, timeout: float) -> None:
         """Spin (sim paused) until :meth:`policy_has_reference`; raise naming what did not arrive."""
@@ -470,10 +469,8 @@ class StackRun:
                   f"/policy/status at t = {st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec:.3f} s, state "
                   f"{st.state}, reference_age {st.reference_age:.3f} s (-1: none), {st.dropped_references} "
                   f"references dropped ({st.message})")  # fmt: skip
-        cmds = [t for t, _ in m.command_log]
         raise RuntimeError(
-            f"the policy has no reference on {topic} (or, lockstep, no command: last command stamps "
-            f"{cmds[-3:]}) for the paused sim's time after {timeout:.0f} s "
+            f"the policy has no reference on {topic} for the paused sim's time after {timeout:.0f} s "
             f"(sim clock {'never received' if m.clock is None else f'{m.clock:.3f} s'}; {policy}; the monitor "
             f"received {m.references} {topic} messages; /reference/status: "
             f"{'none' if ref_st is None else f'{ref_st.state}: {ref_st.message}'})")  # fmt: skip

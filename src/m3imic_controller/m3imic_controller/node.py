@@ -276,7 +276,8 @@ class PolicyNode(Node):
     def _tick_unticked_instant(self) -> None:
         """Lockstep: tick the clock instant that has no command yet (see ``_unticked``) once the robot
         state is there and — enabled — the fresh reference of the active modality too (so which command
-        the instant gets does not depend on which input arrived first)."""
+        the instant gets does not depend on which input arrived first), and ``/joint_command`` has a
+        matched subscriber. A standing lockstep sim re-sends its state every 0.5 s, so this is retried."""
         now = self.now()
         if self._unticked is None or now != self._unticked or self._held_since is not None:
             return
@@ -284,6 +285,8 @@ class PolicyNode(Node):
             return
         if self.ctl.sm.enabled and self.ctl.fresh_reference(self.ctl.modality, now) is None:
             return
+        if self.pub_cmd.get_subscription_count() == 0:
+            return  # a command published before the sim's subscription matched would be lost; the next input retries
         self._unticked = None
         self.on_tick()
 
