@@ -26,5 +26,6 @@ policy_node:
     stats_window: 500                # ticks in the status statistics
     torch_threads: 1
     realtime_priority: 0             # SCHED_FIFO priority (1-99) of the control thread; 0 = off
+    encode_on_arrival: false         # true: encode reference windows in their callback, not in the tick
     trace_observations: true
     timing_log: ""

@@ -24,15 +24,23 @@ A state that lasts no time is left on the tick it is entered (a RAMP of
 steps until it settles, at most WAIT → RAMP → STANDBY → TRACKING.
 
 The policy's modality encoder depends only on the reference window: with
-an artifact that exports ``act`` the window's latent is computed once, when
-the reference arrives (``on_reference``, next to the window itself; for the
-modalities in use — the active one, and the old one during a switch fade —
-others when a switch makes them active), and a tick runs only the
-proprioception and ``act(latent, proprio)`` — exactly the numbers of
-``forward`` (checked at load and tested). A window not encoded yet is
-encoded by the tick that needs it (cached per reference message). The controller is not
-thread-safe and need not be: the node calls it from one executor thread
-(``rclpy.spin``: reference callbacks and ticks never overlap).
+an artifact that exports ``act`` a tick runs the proprioception and
+``act(latent, proprio)`` on the window's latent ``encode(window)`` —
+exactly the numbers of ``forward`` (checked at load and tested). Where the
+latent is computed is ``encode_on_arrival``: False (the default), the tick
+encodes the window it uses (cached per reference message, so a window is
+encoded once however many ticks use it); True, the window is encoded when
+the reference arrives (``on_reference``; for the modalities in use — the
+active one, and the old one during a switch fade — others when a switch
+makes them active), and the tick only encodes a window that was not
+encoded yet. Either way the commands are the same, bit for bit (tested).
+
+Threads: the controller itself is not thread-safe. ``on_reference`` is
+``store_reference(prepare_reference(...))``; ``prepare_reference`` (parse,
+window, encode) reads only the configuration and the modalities in use and
+writes nothing shared, so a node may run it on a second thread beside the
+tick, and call ``store_reference`` — the swap of the newest reference and
+its latent, microseconds — and everything else under one lock.
 
 "Effective action" is what the published target corresponds to,
 ``(q* - default) / scale``; it is fed back as the observation's
@@ -72,6 +80,17 @@ class ControllerConfig:
     safety: SafetyLimits = field(default_factory=SafetyLimits)
 
 
+@dataclass(frozen=True)
+class PreparedReference:
+    """A reference message after :meth:`PolicyController.prepare_reference`: the validated window
+    (``ref``) and, where it was encoded on arrival, its latent; or why it was rejected (``error``)."""
+
+    modality: str
+    ref: ri.ReferenceWindow | None
+    latent: object | None
+    error: ri.ReferenceRejected | None
+
+
 @dataclass
 class TickResult:
     command: JointCommand | None
@@ -107,11 +126,13 @@ class PolicyController:
         now: float = 0.0,
         safety: SafetyMonitor | None = None,
         traced_observations: bool = True,
+        encode_on_arrival: bool = False,
     ):
         if modality not in layout.MODALITIES:
             raise ValueError(f"modality {modality!r}: one of {layout.MODALITIES}")
         self.cfg = config or ControllerConfig()
         self.runner = runner
+        self.encode_on_arrival = bool(encode_on_arrival)
         self.modality = modality
         self.sm = StateMachine(
             SMConfig(self.cfg.ramp_duration, self.cfg.max_invalid_streak, self.cfg.auto_enable), now
@@ -166,19 +187,37 @@ class PolicyController:
 
     def on_reference(self, modality: str, msg, now: float) -> str:
         """Validate and store a reference message; returns '' or why it was dropped."""
+        return self.store_reference(self.prepare_reference(modality, msg, now))
+
+    def prepare_reference(self, modality: str, msg, now: float) -> PreparedReference:
+        """The work of a reference message that needs no shared state: parse and validate, its window,
+        and (``encode_on_arrival``, a modality in use) its latent. Writes nothing the tick reads (the
+        window cache only holds what any caller would compute), so it may run beside a tick; which
+        modalities are in use is read as a hint — a window it leaves unencoded is encoded by the tick."""
         try:
             ref = ri.parse_reference(modality, msg, now, self.cfg.reference_limits)
         except ri.ReferenceRejected as e:
+            return PreparedReference(modality, None, None, e)
+        window = self.obs.window(ref)  # computed on arrival, not in the control tick
+        latent = None
+        if self.encode_on_arrival and self.runner.use_act and modality in self._modalities_in_use():
+            latent = self.runner.encode(window, modality)  # the encoder runs once per window, not per tick
+        return PreparedReference(modality, ref, latent, None)
+
+    def store_reference(self, prep: PreparedReference) -> str:
+        """Make a prepared reference the newest of its modality (with its latent, if it has one, as one
+        swap); returns '' or why it was dropped. Cheap: the part a node runs under its lock."""
+        modality, e = prep.modality, prep.error
+        if e is not None:
             self.dropped_references += 1
             self.drop_reasons[f"{modality}:{e.kind}"] += 1
             if e.kind != "stamp":
                 self.invalid_inputs += 1
             self.last_problem = f"/reference/{modality}: {e}"
             return self.last_problem
-        self.refs[modality] = ref
-        self.obs.window(ref)  # compute the window on arrival, not in the control tick
-        if self.runner.use_act and modality in self._modalities_in_use():
-            self._latent(ref)  # and its latent: the encoder runs once per window, not per tick
+        self.refs[modality] = prep.ref
+        if prep.latent is not None:
+            self._latents[modality] = (prep.ref, prep.latent)
         return ""
 
     def _modalities_in_use(self) -> tuple[str, ...]:
@@ -188,7 +227,8 @@ class PolicyController:
         return (self.modality,) if self._switch is None else (self.modality, self._switch[0])
 
     def _latent(self, ref: ri.ReferenceWindow):
-        """The encoder's latent of ``ref``'s window, cached per reference (computed on arrival)."""
+        """The encoder's latent of ``ref``'s window, cached per reference (on arrival, or by the first
+        tick that needs it)."""
         hit = self._latents.get(ref.modality)
         if hit is not None and hit[0] is ref:
             return hit[1]
@@ -256,7 +296,7 @@ class PolicyController:
             msg = f"modality {modality} (not tracking: takes effect when tracking starts)"
         self.modality = modality
         ref = self.refs.get(modality)
-        if self.runner.use_act and ref is not None:
+        if self.encode_on_arrival and self.runner.use_act and ref is not None:
             self._latent(ref)  # its newest window, encoded now rather than in the next tick
         return True, msg
 

@@ -95,6 +95,10 @@ PARAMETERS = {
         description="SCHED_FIFO priority of the executor thread (1-99; 0 = normal scheduling), as deployed "
                     "controllers run; needs CAP_SYS_NICE / rtprio, else a warning",
         integer_range=[IntegerRange(from_value=0, to_value=99, step=1)], read_only=True)),
+    "encode_on_arrival": (False, ParameterDescriptor(
+        description="artifacts with act(): encode each reference window in the reference callback (true) "
+                    "instead of in the tick that uses it (false; same commands bit for bit). On the executor "
+                    "thread the encoder then runs before a due tick and delays it", read_only=True)),
     "trace_observations": (True, ParameterDescriptor(description="run traced recordings of the observation functions (same numbers, faster)", read_only=True)),
     "timing_log": ("", ParameterDescriptor(description="write per-tick timings (npz) here on exit; '' = off (benchmark)", read_only=True)),
 }
@@ -163,7 +167,8 @@ class PolicyNode(Node):
         )
         if p["modality"] not in layout.MODALITIES:
             raise ValueError(f"parameter modality={p['modality']!r}: one of {', '.join(layout.MODALITIES)}")
-        self.ctl = PolicyController(self.runner, cfg, p["modality"], self.now(), traced_observations=p["trace_observations"])
+        self.ctl = PolicyController(self.runner, cfg, p["modality"], self.now(), traced_observations=p["trace_observations"],
+                                   encode_on_arrival=p["encode_on_arrival"])
         self.period = float(self.runner.metadata["robot"]["control_dt"])  # the rate the policy was trained at
 
         # --- I/O

@@ -250,11 +250,11 @@ def test_clock_jump_back_does_not_keep_an_old_reference_fresh(runner):
     assert ctl.sm.state is State.STANDBY
 
 
-def test_encode_on_arrival_then_act_gives_the_commands_of_forward(switch_artifact_path):
-    """Two controllers on the same artifact, one running forward per tick (the path of artifacts without
-    act) and one encoding each window on arrival and running act per tick, fed the same moving robot
-    state and moving references of all three modalities through ramp, tracking and two blended modality
-    switches: every command is bit-identical."""
+def test_encode_in_tick_and_on_arrival_then_act_give_the_commands_of_forward(switch_artifact_path):
+    """Three controllers on the same artifact — forward per tick (the path of artifacts without act),
+    encode + act in the tick (encode_on_arrival False, the default) and encode on arrival + act per tick
+    — fed the same moving robot state and moving references of all three modalities through ramp,
+    tracking and two blended modality switches: every command is bit-identical."""
     ee_pos, ee_quat = testing.default_ee_pose()
 
     def refs(t):
@@ -265,10 +265,11 @@ def test_encode_on_arrival_then_act_gives_the_commands_of_forward(switch_artifac
             "ee": testing.ee_reference_msg(t, np.tile(ee_pos + s, (10, 1, 1)), np.tile(ee_quat, (10, 1, 1))),
         }
 
-    def run(use_act):
+    def run(use_act, on_arrival=False):
         r = PolicyRunner.load(switch_artifact_path, use_act=use_act)
         assert r.use_act is use_act
         ctl = make(r, modality="robot", ramp_duration=0.2, blend_duration=0.2, modality_blend_duration=0.2)
+        ctl.encode_on_arrival = on_arrival
         out, t = [], 0.0
         for k in range(120):
             q = robot.DEFAULT_JOINT_POS + 0.03 * np.sin(0.3 * k + np.arange(29))
@@ -285,14 +286,16 @@ def test_encode_on_arrival_then_act_gives_the_commands_of_forward(switch_artifac
             t += DT
         return ctl, out
 
-    ctl_new, new = run(True)
+    ctl_new, new = run(True, on_arrival=True)
+    ctl_tick, in_tick = run(True, on_arrival=False)
     ctl_old, old = run(False)
-    assert ctl_new._latents and not ctl_old._latents  # the act path did run (and the other did not)
+    assert ctl_new._latents and ctl_tick._latents and not ctl_old._latents  # act ran on both act paths only
     states = [s for s, _ in new]
-    assert states == [s for s, _ in old] and states[-1] is State.TRACKING and ctl_new.modality == "ee"
+    assert states == [s for s, _ in old] == [s for s, _ in in_tick]
+    assert states[-1] is State.TRACKING and ctl_new.modality == "ee"
     assert states.count(State.TRACKING) > 80
-    for (_, a), (_, b) in zip(new, old):
-        assert (a is None and b is None) or np.array_equal(a, b)
+    for (_, a), (_, b), (_, c) in zip(new, old, in_tick):
+        assert (a is None and b is None and c is None) or (np.array_equal(a, b) and np.array_equal(c, b))
     P = np.array([c for s, c in new if s is State.TRACKING])
     assert np.abs(np.diff(P, axis=0)).max() > 1e-3  # the commands move: the comparison is not of constants
 
@@ -304,9 +307,33 @@ def test_only_the_windows_in_use_are_encoded_on_arrival(artifact_path):
     encode = r.encode
     r.encode = lambda window, modality: calls.append(modality) or encode(window, modality)
     ctl = make(r, modality="robot")
+    ctl.encode_on_arrival = True
     for m in ("robot", "human", "ee"):
         assert ctl.on_reference(m, ref_msg(m, 0.0), 0.0) == ""
     assert calls == ["robot"]
     assert ctl.set_modality("ee", 0.0)[0]  # not tracking: at once
     assert calls == ["robot", "ee"]
     assert ctl.on_reference("robot", ref_msg("robot", 0.02), 0.02) == "" and calls == ["robot", "ee"]
+
+
+def test_without_encode_on_arrival_the_tick_encodes_each_window_once(artifact_path):
+    """encode_on_arrival False: no encoder work in the reference path (nor at a switch); the tick that
+    first uses a window encodes it, a second tick on the same window reuses the latent."""
+    r = PolicyRunner.load(artifact_path)
+    calls = []
+    encode = r.encode
+    r.encode = lambda window, modality: calls.append(modality) or encode(window, modality)
+    ctl = make(r, modality="robot", ramp_duration=0.0)
+    assert not ctl.encode_on_arrival  # the default
+    loop = Loop(ctl)
+    loop.refs = {"robot", "human", "ee"}
+    loop.step(3)
+    assert ctl.sm.state is State.TRACKING
+    n = len(calls)
+    assert calls == ["robot"] * n and n >= 1  # only the tick encodes, only the active modality
+    ctl.on_reference("robot", ref_msg("robot", loop.t), loop.t)
+    assert ctl.set_modality("ee", loop.t)[0] and len(calls) == n  # neither arrival nor switch encodes
+    ctl.tick(loop.t)
+    assert calls[n:] == ["ee", "robot"]  # the switch's two modalities, each encoded by the tick
+    ctl.tick(loop.t)
+    assert len(calls) == n + 2  # the same windows: latents reused
