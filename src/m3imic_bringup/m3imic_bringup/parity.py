@@ -10,11 +10,10 @@ exported artifact with the training observations;
 (``m3imic_bringup.stack``), metrics from the sim's ground truth.
 
 Both sides compute the metrics with ``m3imic_core.tracking_metrics`` over
-the same clip frames. The ROS side's policy node needs a few control
-periods to pick up the first reference (one lockstep idle period in
-DAMPING, then STANDBY ticks on the default pose); side (a) replays those
-``k`` periods as zero actions (= the default pose) so that both robots
-see the same commands timeline. The check passes when E_mpkpe agrees
+the same clip frames. The ROS side starts tracking on its first period
+(the stack's start gate); should a run ever need ``k`` periods to pick up
+the first reference, side (a) replays those ``k`` periods as zero actions
+(= the default pose) so that both robots see the same command timeline. The check passes when E_mpkpe agrees
 within ``--tolerance`` (relative, default 10 %) and success agrees; the
 per-frame E_mpkpe curves are compared too (the largest difference over
 the frames both sides tracked), since a weak policy's episode means hide
@@ -142,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
             cfg = StackConfig(modality=mod, clip=str(clip.path), seconds=a.seconds, clock_mode="lockstep",
                               hold_base=a.hold_base, policy=a.policy, workdir=a.workdir.resolve())  # fmt: skip
             t0 = time.monotonic()
-            for attempt in (1, 2):  # the reference nodes are outside the lockstep loop: see the notes below
+            for attempt in (1, 2):  # a run whose policy never took over is retried once (see the notes)
                 ros = run_one(cfg, clip, lease.domain_id, a.workdir.resolve() / "logs", 900.0)
                 late = ros["first_tracking_frame"] is None or ros["first_tracking_frame"] > 25
                 if not late:
@@ -187,15 +186,13 @@ def main(argv: list[str] | None = None) -> int:
         "",
         "Structural differences between (a) and (b), which the numbers above include:",
         "",
-        "- (b) starts with one lockstep idle period in DAMPING (kp = 0: the sim waits for a command, the policy's "
-        "timer for a `/clock` tick; the sim's idle timeout breaks the tie after 1 s wall) and then STANDBY on the "
-        "default pose until the first reference arrives; (a) replays all of these periods as zero actions (PD on "
-        "the default pose). The 20 ms of damping let the robot sag by a few mm, which is the frame-1 gap above; "
-        "the gap then shrinks and grows again only as the falling robot diverges.",
-        "- The reference nodes are not part of the lockstep loop (the sim waits for the policy's command, not "
-        "for the reference): their first window reaches the policy 2–20 periods after the sim resumes, varying "
-        "from run to run, and later windows can arrive a period or two late. (a) replays the measured first delay; "
-        "it cannot replay the later jitter.",
+        "- Start: the sim is paused at the clip's first frame and resumed only once the policy holds the first "
+        "reference window and has sent its command for that instant (`m3imic_bringup.stack` start gate; the sim "
+        "applies a command received while paused to the first period). Each run's first tracked frame is the "
+        "'standby periods' column above; (a) replays that many periods as zero actions (PD on the default pose).",
+        "- The reference nodes run outside the lockstep handshake (the sim waits for the policy's command), so "
+        "the policy node holds a tick whose period's window has not arrived yet (`lockstep_reference_wait`) "
+        "instead of commanding with an older one; the 'reference lag' column is what was left after that hold.",
         "- (a) reads body poses and velocities from MuJoCo sensors after `mujoco.rollout` (computed at the start "
         "of the last physics substep), (b) from `mj_kinematics` after the period (`Simulator.body_poses`): up to "
         "one 5 ms physics step apart.",

@@ -56,7 +56,9 @@ def actor_from_checkpoint(path: str | Path) -> tuple[M3imicActor, dict]:
     )  # fmt: skip
     actor.load_state_dict(ckpt["actor_state_dict"])
     actor.eval()
-    return actor, {"checkpoint": str(path), "iteration": int(ckpt.get("iter", -1)), "config": cfg}
+    steps = ((ckpt.get("infos") or {}).get("env") or {}).get("curriculum", {}).get("env_steps")
+    return actor, {"checkpoint": str(path), "iteration": int(ckpt.get("iter", -1)), "config": cfg,
+                   "env_steps": None if steps is None else int(steps)}  # fmt: skip
 
 
 def scripted_policy(actor: M3imicActor) -> torch.jit.ScriptModule:
@@ -75,7 +77,10 @@ def export(checkpoint: str | Path, out: str | Path) -> dict:
         "clips": cfg.clips,
         "network": cfg.network,
         "num_envs": cfg.env.num_envs,
-        "env_steps": (info["iteration"] + 1) * cfg.env.num_envs * cfg.ppo.num_steps_per_env,
+        # counted by the environment (the env count can change on resume); older checkpoints: estimated
+        "env_steps": info["env_steps"]
+        if info["env_steps"] is not None
+        else (info["iteration"] + 1) * cfg.env.num_envs * cfg.ppo.num_steps_per_env,
         "exported": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "modalities": list(layout.MODALITIES),
     }

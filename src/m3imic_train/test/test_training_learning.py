@@ -70,8 +70,8 @@ def test_short_run_resume_and_export(tmp_path):
     assert first["iter"] == 1 and "curriculum" in first["infos"]["env"] and "ae_optimizer_state_dict" in first
     # refuses to overwrite a run without --resume
     assert train.main(["--config", str(cfg_file)]) == 2
-    # resume continues at iteration 2 with the saved optimizer/normaliser/curriculum
-    assert train.main(["--resume", "--run-dir", str(run), "--iterations", "3"]) == 0
+    # resume continues at iteration 2 with the saved optimizer/normaliser/curriculum (and may change the env count)
+    assert train.main(["--resume", "--run-dir", str(run), "--iterations", "3", "--num-envs", "3"]) == 0
     ck2 = train.latest_checkpoint(run)
     assert ck2.name == "model_2.pt"
     second = torch.load(ck2, weights_only=False)
@@ -83,6 +83,8 @@ def test_short_run_resume_and_export(tmp_path):
     export.export(ck2, out)
     policy, meta = artifact.load_artifact(out)
     assert meta["provenance"]["iteration"] == 2
+    # env steps as counted by the environment, not re-derived from the (changeable) env count
+    assert meta["provenance"]["env_steps"] == second["infos"]["env"]["curriculum"]["env_steps"] == 2 * 4 * 6 + 3 * 6
     actor, _ = export.actor_from_checkpoint(ck2)
     lib = MotionLibrary.from_folder(ds, split="train")
     env = M3imicEnv(EnvConfig(num_envs=3, nthread=1).evaluation(), lib)
