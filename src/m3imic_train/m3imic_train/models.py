@@ -66,63 +66,60 @@ class MultiModalAutoencoder(nn.Module):
         return self.decoders[modality](z)
 
 
-class M3imicActor(MLPModel):
-    """Gaussian actor on ``[z_robot.detach() || normalise(proprio)]``."""
+class _LatentInputModel(MLPModel):
+    """rsl-rl ``MLPModel`` on ``normalise([z || obs groups])``; subclasses say where ``z`` comes from."""
 
-    def __init__(self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int,
-                 ae_hidden: tuple[int, ...] = (512, 256, 128), **kwargs):  # fmt: skip
-        self._latent_dim = layout.LATENT_DIM
+    def __init__(self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int, **kwargs):
+        self._latent_dim = layout.LATENT_DIM  # read by MLPModel.__init__ through _get_latent_dim
         super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
         _normalise_latent_too(self)
-        self.autoencoder = MultiModalAutoencoder(tuple(ae_hidden))
-        #: modality whose latent drives the actor (robot during training)
-        self.modality = "robot"
+
+    def _z(self, obs: TensorDict) -> torch.Tensor:
+        raise NotImplementedError
 
     def _get_latent_dim(self) -> int:
         return self.obs_dim + self._latent_dim
+
+    def get_latent(self, obs: TensorDict, masks=None, hidden_state=None) -> torch.Tensor:
+        return self.obs_normalizer(_input(self, obs, self._z(obs)))
+
+    def update_normalization(self, obs: TensorDict) -> None:
+        if self.obs_normalization:
+            with torch.no_grad():
+                self.obs_normalizer.update(_input(self, obs, self._z(obs)))  # type: ignore[operator]
+
+
+class M3imicActor(_LatentInputModel):
+    """Gaussian actor on ``[z.detach() || normalise(proprio)]``, ``z`` from the active modality's encoder."""
+
+    def __init__(self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int,
+                 ae_hidden: tuple[int, ...] = (512, 256, 128), **kwargs):  # fmt: skip
+        super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
+        self.autoencoder = MultiModalAutoencoder(tuple(ae_hidden))
+        #: modality whose latent drives the actor (robot during training)
+        self.modality = "robot"
 
     def _z(self, obs: TensorDict) -> torch.Tensor:
         if self.modality == "robot" and LATENT_KEY in obs.keys():
             return obs[LATENT_KEY]
         return self.autoencoder.encode(self.modality, obs[OBS_GROUP[self.modality]]).detach()
 
-    def get_latent(self, obs: TensorDict, masks=None, hidden_state=None) -> torch.Tensor:
-        return self.obs_normalizer(_input(self, obs, self._z(obs)))
 
-    def update_normalization(self, obs: TensorDict) -> None:
-        if self.obs_normalization:
-            with torch.no_grad():
-                self.obs_normalizer.update(_input(self, obs, self._z(obs)))  # type: ignore[operator]
-
-
-class M3imicCritic(MLPModel):
+class M3imicCritic(_LatentInputModel):
     """Value function on ``[z_robot.detach() || normalise(privileged)]``."""
 
     def __init__(self, obs: TensorDict, obs_groups: dict, obs_set: str, output_dim: int, **kwargs):
-        self._latent_dim = layout.LATENT_DIM
         super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
-        _normalise_latent_too(self)
         self._autoencoder: MultiModalAutoencoder | None = None  # set by the algorithm; not a submodule
 
     def attach_autoencoder(self, ae: MultiModalAutoencoder) -> None:
         object.__setattr__(self, "_autoencoder", ae)
-
-    def _get_latent_dim(self) -> int:
-        return self.obs_dim + self._latent_dim
 
     def _z(self, obs: TensorDict) -> torch.Tensor:
         if LATENT_KEY in obs.keys():
             return obs[LATENT_KEY]
         assert self._autoencoder is not None, "critic needs the actor's autoencoder"
         return self._autoencoder.encode("robot", obs["ref_robot"]).detach()
-
-    def get_latent(self, obs: TensorDict, masks=None, hidden_state=None) -> torch.Tensor:
-        return self.obs_normalizer(_input(self, obs, self._z(obs)))
-
-    def update_normalization(self, obs: TensorDict) -> None:
-        if self.obs_normalization:
-            with torch.no_grad():
-                self.obs_normalizer.update(_input(self, obs, self._z(obs)))  # type: ignore[operator]
 
 
 def _normalise_latent_too(model: MLPModel) -> None:
