@@ -27,5 +27,6 @@ policy_node:
     torch_threads: 1
     realtime_priority: 0             # SCHED_FIFO priority (1-99) of the control thread; 0 = off
     encode_on_arrival: false         # true: encode reference windows in their callback, not in the tick
+    reference_thread: false          # true: reference callbacks on a second executor thread (encoder beside the tick)
     trace_observations: true
     timing_log: ""

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import gc
 import os
+import queue
 import sys
 import threading
 import time
@@ -99,9 +100,27 @@ PARAMETERS = {
         description="artifacts with act(): encode each reference window in the reference callback (true) "
                     "instead of in the tick that uses it (false; same commands bit for bit). On the executor "
                     "thread the encoder then runs before a due tick and delays it", read_only=True)),
+    "reference_thread": (False, ParameterDescriptor(
+        description="handle reference messages (parse, window, with encode_on_arrival the encoder) on a worker "
+                    "thread, beside the tick instead of before it on the executor thread; a window is stored "
+                    "with its latent, and a tick that finds a window not encoded encodes it itself", read_only=True)),
     "trace_observations": (True, ParameterDescriptor(description="run traced recordings of the observation functions (same numbers, faster)", read_only=True)),
     "timing_log": ("", ParameterDescriptor(description="write per-tick timings (npz) here on exit; '' = off (benchmark)", read_only=True)),
 }
+
+
+def _locked(method):
+    """Run a callback under the node's lock. With ``reference_thread`` references are handled on a worker
+    thread; everything that touches the controller or the statistics — every callback, and the worker's
+    store step (which may run a held lockstep tick) — holds this lock, so the controller still sees one
+    caller at a time. Only a reference's parse / window / encode runs outside it. Uncontended otherwise."""
+
+    def run(self, *args, **kwargs):
+        with self._lock:
+            return method(self, *args, **kwargs)
+
+    run.__name__, run.__doc__ = method.__name__, method.__doc__
+    return run
 
 
 def stamp_of(t: float):
@@ -139,6 +158,7 @@ class CommandMessage:
 class PolicyNode(Node):
     def __init__(self) -> None:
         super().__init__("policy_node")
+        self._lock = threading.RLock()  # see _locked (re-entered: a service sets a parameter)
         for name, (default, desc) in PARAMETERS.items():
             self.declare_parameter(name, default, desc)
         p = {name: self.get_parameter(name).value for name in PARAMETERS}
@@ -223,6 +243,12 @@ class PolicyNode(Node):
         # paused for a run's start gate) would then advance its first period damped. The instant is ticked
         # once its inputs are there (robot state; when enabled, the fresh reference too).
         self._unticked: float | None = 0.0 if self._ref_wait > 0 else None
+        # reference_thread: references are parsed / encoded / stored on a worker thread (see _locked)
+        self._ref_queue: queue.SimpleQueue | None = queue.SimpleQueue() if p["reference_thread"] else None
+        if self._ref_queue is not None:
+            self._ref_worker = threading.Thread(
+                target=self._reference_worker, args=(p["realtime_priority"],), name="policy_references", daemon=True)
+            self._ref_worker.start()
         self.get_logger().info(
             f"policy {path} ({self.runner.metadata.get('provenance', {})}), modality {self.ctl.modality}, "
             f"{1.0 / self.period:.0f} Hz on the {'sim' if self.get_parameter('use_sim_time').value else 'wall'} clock; "
@@ -257,12 +283,14 @@ class PolicyNode(Node):
         self.get_logger().warn(text, throttle_duration_sec=1.0)
 
     # ------------------------------------------------------------- inputs
+    @_locked
     def on_joint_state(self, msg: JointState) -> None:
         err = self.ctl.on_joint_state(msg.name, msg.position, msg.velocity, self.now())
         if err:
             self.warn(f"dropped: {err}")
         self._tick_unticked_instant()
 
+    @_locked
     def on_imu(self, msg: Imu) -> None:
         o, w = msg.orientation, msg.angular_velocity
         err = self.ctl.on_imu((o.x, o.y, o.z, o.w), (w.x, w.y, w.z), self.now())
@@ -271,12 +299,35 @@ class PolicyNode(Node):
         self._tick_unticked_instant()
 
     def on_reference(self, modality: str, msg) -> None:
-        err = self.ctl.on_reference(modality, msg, self.now())
-        if err:
-            self.warn(f"dropped: {err}")
-        if self._held_since is not None and not self.ctl.waits_for_reference(self.now(), self.period):
-            self._run_held_tick()
-        self._tick_unticked_instant()
+        if self._ref_queue is not None:
+            self._ref_queue.put((modality, msg, self.now()))  # to the worker: the executor thread is free at once
+        else:
+            self._handle_reference(modality, msg, self.now())
+
+    def _reference_worker(self, prio: int) -> None:
+        """reference_thread: handle references in arrival order. Under realtime_priority one level below
+        the executor thread (a tick due on a shared core preempts the encoder), like the middleware's."""
+        if prio > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(max(1, prio - 1)))
+            except (PermissionError, OSError, AttributeError) as e:
+                self.get_logger().warn(f"reference thread: SCHED_FIFO {max(1, prio - 1)} not applied ({e})")
+        while (item := self._ref_queue.get()) is not None:
+            try:
+                self._handle_reference(*item)
+            except Exception as e:  # noqa: BLE001 - a bad message must not end the thread; it is logged
+                self.get_logger().error(f"reference thread: {type(e).__name__}: {e}", throttle_duration_sec=1.0)
+
+    def _handle_reference(self, modality: str, msg, now: float) -> None:
+        # parse, window and (encode_on_arrival) latent outside the lock: with reference_thread beside a tick
+        prep = self.ctl.prepare_reference(modality, msg, now)
+        with self._lock:  # the swap, and what the new reference unblocks
+            err = self.ctl.store_reference(prep)
+            if err:
+                self.warn(f"dropped: {err}")
+            if self._held_since is not None and not self.ctl.waits_for_reference(self.now(), self.period):
+                self._run_held_tick()
+            self._tick_unticked_instant()
 
     def _tick_unticked_instant(self) -> None:
         """Lockstep: tick the clock instant that has no command yet (see ``_unticked``) once the robot
@@ -295,6 +346,7 @@ class PolicyNode(Node):
         self._unticked = None
         self.on_tick()
 
+    @_locked
     def on_estop_topic(self, msg: Bool) -> None:
         ok, text = self.ctl.set_estop(self.now(), "topic", bool(msg.data))
         # (rclpy wants one severity per logging call site: two calls, not a chosen function)
@@ -304,19 +356,23 @@ class PolicyNode(Node):
             self.get_logger().info(f"/policy/estop topic false: {text}")
 
     # ----------------------------------------------------------- services
+    @_locked
     def srv_enable(self, req, res):
         res.success, res.message = self.ctl.enable(self.now())
         return res
 
+    @_locked
     def srv_disable(self, req, res):
         res.success, res.message = self.ctl.disable(self.now())
         return res
 
+    @_locked
     def srv_estop(self, req, res):
         res.success, res.message = self.ctl.set_estop(self.now(), "service", bool(req.data))
         self.get_logger().warn(f"/policy/estop service {req.data}: {res.message}")
         return res
 
+    @_locked
     def srv_set_modality(self, req, res):
         res.success, res.message = self.ctl.set_modality(req.modality, self.now())
         if res.success:
@@ -331,6 +387,7 @@ class PolicyNode(Node):
         finally:
             self._syncing = False
 
+    @_locked
     def on_set_parameters(self, params) -> SetParametersResult:
         for prm in params:
             if prm.name == "modality" and not getattr(self, "_syncing", False) and hasattr(self, "ctl"):
@@ -340,6 +397,7 @@ class PolicyNode(Node):
         return SetParametersResult(successful=True)
 
     # --------------------------------------------------------------- tick
+    @_locked
     def on_tick(self) -> None:
         if self._ref_wait > 0 and self.ctl.waits_for_reference(self.now(), self.period):
             if self._held_since is None:
@@ -352,6 +410,7 @@ class PolicyNode(Node):
         self._held_since = None
         self._tick()
 
+    @_locked
     def _release_held_tick(self) -> None:
         """Wall-clock bound of a held tick: then it runs on the reference there is (fresh: it waited only
         because it lagged). The next tick may be held again; once the reference is stale no tick waits and
@@ -424,9 +483,11 @@ class PolicyNode(Node):
                           f"{self.held_timeouts} ran out")  # fmt: skip
         return s
 
+    @_locked
     def publish_status(self) -> None:
         self.pub_status.publish(self.status())
 
+    @_locked
     def publish_diagnostics(self) -> None:
         s = self.status()
         d = DiagnosticStatus(name="m3imic_controller: policy", hardware_id=robot.robot_facts()["robot"])
@@ -455,6 +516,9 @@ class PolicyNode(Node):
     # ----------------------------------------------------------- shutdown
     def shutdown(self) -> None:
         """Leave the robot damped rather than holding the last target, and save timings."""
+        if self._ref_queue is not None:
+            self._ref_queue.put(None)
+            self._ref_worker.join(timeout=1.0)
         if self.ctl.sm.state is not State.WAIT:
             try:
                 self.pub_cmd.publish(self._command_msg(self.runner.damping_command(), self.now()))

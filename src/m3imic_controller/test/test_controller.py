@@ -250,11 +250,15 @@ def test_clock_jump_back_does_not_keep_an_old_reference_fresh(runner):
     assert ctl.sm.state is State.STANDBY
 
 
-def test_encode_in_tick_and_on_arrival_then_act_give_the_commands_of_forward(switch_artifact_path):
-    """Three controllers on the same artifact — forward per tick (the path of artifacts without act),
-    encode + act in the tick (encode_on_arrival False, the default) and encode on arrival + act per tick
-    — fed the same moving robot state and moving references of all three modalities through ramp,
-    tracking and two blended modality switches: every command is bit-identical."""
+def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forward(switch_artifact_path):
+    """The same artifact run four ways — forward per tick (the path of artifacts without act), encode + act
+    in the tick (encode_on_arrival False, the default), encode on arrival + act per tick, and encode on
+    arrival on a second thread *while the tick runs* (the node's reference_thread: prepare_reference beside
+    the tick, store_reference after it) — fed the same moving robot state and moving references of all
+    three modalities through ramp, tracking and two blended modality switches: every command is
+    bit-identical to forward's with the references fed in the same order."""
+    import threading
+
     ee_pos, ee_quat = testing.default_ee_pose()
 
     def refs(t):
@@ -265,39 +269,61 @@ def test_encode_in_tick_and_on_arrival_then_act_give_the_commands_of_forward(swi
             "ee": testing.ee_reference_msg(t, np.tile(ee_pos + s, (10, 1, 1)), np.tile(ee_quat, (10, 1, 1))),
         }
 
-    def run(use_act, on_arrival=False):
+    def run(mode, refs_first=True):
+        use_act = mode != "forward"
         r = PolicyRunner.load(switch_artifact_path, use_act=use_act)
         assert r.use_act is use_act
         ctl = make(r, modality="robot", ramp_duration=0.2, blend_duration=0.2, modality_blend_duration=0.2)
-        ctl.encode_on_arrival = on_arrival
+        ctl.encode_on_arrival = mode in ("arrival", "beside")
         out, t = [], 0.0
         for k in range(120):
             q = robot.DEFAULT_JOINT_POS + 0.03 * np.sin(0.3 * k + np.arange(29))
             ctl.on_joint_state(NAMES, q, 0.1 * np.cos(0.2 * k + np.arange(29)), t)
             ctl.on_imu((0.01 * np.sin(0.1 * k), 0.0, 0.0, 1.0), (0.02, -0.01, 0.03 * np.cos(0.1 * k)), t)
-            if k >= 10:
-                for m, msg in refs(t).items():
+            msgs = refs(t) if k >= 10 else {}
+            if refs_first:
+                for m, msg in msgs.items():
                     assert ctl.on_reference(m, msg, t) == ""
             if k in (40, 80):
                 ok, msg = ctl.set_modality("human" if k == 40 else "ee", t)
                 assert ok, msg
+            prepared = []
+            worker = threading.Thread(target=lambda: prepared.extend(
+                ctl.prepare_reference(m, msg, t) for m, msg in msgs.items()))  # fmt: skip
+            if mode == "beside":
+                worker.start()  # parse, window, encode on another thread while this one ticks
             res = ctl.tick(t)
             out.append((res.state, None if res.command is None else res.command.position.copy()))
+            if mode == "beside":
+                worker.join()
+                assert all(ctl.store_reference(prep) == "" for prep in prepared)
+            elif not refs_first:
+                for m, msg in msgs.items():
+                    assert ctl.on_reference(m, msg, t) == ""
             t += DT
         return ctl, out
 
-    ctl_new, new = run(True, on_arrival=True)
-    ctl_tick, in_tick = run(True, on_arrival=False)
-    ctl_old, old = run(False)
+    def same(a, b):
+        assert [s for s, _ in a] == [s for s, _ in b]
+        for (_, x), (_, y) in zip(a, b):
+            assert (x is None and y is None) or np.array_equal(x, y)
+
+    ctl_old, old = run("forward")
+    ctl_tick, in_tick = run("tick")
+    ctl_new, new = run("arrival")
     assert ctl_new._latents and ctl_tick._latents and not ctl_old._latents  # act ran on both act paths only
+    same(new, old)
+    same(in_tick, old)
     states = [s for s, _ in new]
-    assert states == [s for s, _ in old] == [s for s, _ in in_tick]
     assert states[-1] is State.TRACKING and ctl_new.modality == "ee"
     assert states.count(State.TRACKING) > 80
-    for (_, a), (_, b), (_, c) in zip(new, old, in_tick):
-        assert (a is None and b is None and c is None) or (np.array_equal(a, b) and np.array_equal(c, b))
     P = np.array([c for s, c in new if s is State.TRACKING])
     assert np.abs(np.diff(P, axis=0)).max() > 1e-3  # the commands move: the comparison is not of constants
+    # the references stored after each tick (what a tick sees when the encoder runs beside it)
+    _, old_after = run("forward", refs_first=False)
+    ctl_beside, beside = run("beside", refs_first=False)
+    same(beside, old_after)
+    assert ctl_beside.modality == "ee" and [s for s, _ in beside].count(State.TRACKING) > 80
 
 
 def test_only_the_windows_in_use_are_encoded_on_arrival(artifact_path):

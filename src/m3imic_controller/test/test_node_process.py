@@ -237,15 +237,21 @@ def test_states_tracking_stale_estop_and_malformed_references(ros_graph, start_n
     rig.wait_state("RAMP", 5.0)
 
 
-def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, switch_artifact_path):
-    """Against the sim node in lockstep with the base held."""
+@pytest.mark.parametrize("encoding", [
+    {},  # the default: encode + act in the tick, one executor thread
+    {"encode_on_arrival": True, "reference_thread": True},  # encoder on the reference worker, beside the tick
+], ids=["in_tick", "on_arrival_thread"])  # fmt: skip
+def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, switch_artifact_path, encoding):
+    """Against the sim node in lockstep with the base held; with the encoder in the tick, and on the
+    reference worker thread (whose store releases the held lockstep ticks). That both give forward's
+    commands bit for bit is tested ROS-free (test_controller)."""
     rosutil.require_workspace(("m3imic_msgs", "m3imic_controller", "m3imic_sim"))
     rig = Rig(ros_graph, sim_time=True)
     # the rig's references follow /clock from this test process, outside the lockstep loop: without the
     # wait a busy machine lets them fall more than reference_timeout behind (TRACKING -> STANDBY at random)
     start_node(PKG, EXE, parameters={
         "policy": str(switch_artifact_path), "modality": "robot", "ramp_duration": 2.0,
-        "use_sim_time": True, "auto_enable": True, "lockstep_reference_wait": 0.5,
+        "use_sim_time": True, "auto_enable": True, "lockstep_reference_wait": 0.5, **encoding,
     })  # fmt: skip
     rig.wait_state("WAIT", 90.0)  # no robot state yet: nothing commanded
     assert not rig.commands
