@@ -46,6 +46,10 @@ from m3imic_controller.state_machine import State
 SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 # References and commands: reliable, but only the newest matters (a queued old window is worse than none).
 LATEST_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Commands: reliable, and the writer keeps the last few so that a slower extra reader (a logger, rosbag,
+# the bringup monitor) is not robbed of a command the next one replaced before delivery; every reader
+# still decides its own depth (the sim and a hardware bridge keep only the newest).
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 # E-stop: latched, so an E-stop asserted before this node started still applies.
 LATCHED = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -199,7 +203,7 @@ class PolicyNode(Node):
             for m, t in REFERENCE_TYPES.items()
         ]  # all three: a switch needs the new modality's reference before it happens
         self.sub_estop = self.create_subscription(Bool, "/policy/estop", self.on_estop_topic, LATCHED)
-        self.pub_cmd = self.create_publisher(JointCommand, "/joint_command", LATEST_RELIABLE)
+        self.pub_cmd = self.create_publisher(JointCommand, "/joint_command", COMMAND_QOS)
         self._cmd_msg = CommandMessage(self.runner.joint_names)
         self.pub_status = self.create_publisher(PolicyStatus, "/policy/status", STATUS_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS_QOS)
