@@ -5,24 +5,17 @@ through the workspace helpers in <repo>/tests/rosutil.py (unique
 ROS_DOMAIN_ID per test, localhost-only discovery, `ros2 run` paths).
 """
 
-import importlib.util
 import sys
 from pathlib import Path
 
 import pytest
 
 REPO = Path(__file__).resolve().parents[3]
-_WS_TESTS = REPO / "tests"
-sys.path.insert(0, str(_WS_TESTS))
-# the workspace fixtures (ros_domain, ros_graph, start_node, failure logs), loaded
-# under another module name so the two conftest files do not collide
-_spec = importlib.util.spec_from_file_location("m3imic_workspace_conftest", _WS_TESTS / "conftest.py")
-_ws = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_ws)
-ros_domain = _ws.ros_domain
-ros_graph = _ws.ros_graph
-start_node = _ws.start_node
-pytest_runtest_makereport = _ws.pytest_runtest_makereport
+sys.path.insert(0, str(REPO / "tests"))
+import rosutil  # noqa: E402
+
+# the workspace fixtures (ros_domain, ros_graph, start_node, failure logs): one implementation
+globals().update(rosutil.workspace_fixtures())
 
 try:  # the training package, to compare observations with (source tree if not installed)
     import m3imic_train  # noqa: F401

@@ -6,7 +6,6 @@ Process-level tests reuse the workspace helpers of ``<repo>/tests``
 implementation.
 """
 
-import importlib.util
 import os
 import sys
 from pathlib import Path
@@ -17,14 +16,9 @@ REPO = Path(__file__).resolve().parents[3]
 SHARED_DATA = Path(os.environ.get("M3IMIC_SHARED_DATA", REPO / ".." / "shared" / "data")).resolve()
 
 sys.path.insert(0, str(REPO / "tests"))
-_spec = importlib.util.spec_from_file_location("m3imic_workspace_conftest", REPO / "tests" / "conftest.py")
-_ws = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_ws)
-ros_domain = _ws.ros_domain
-ros_graph = _ws.ros_graph
-start_node = _ws.start_node
-pytest_runtest_makereport = _ws.pytest_runtest_makereport
-pytest_configure = _ws.pytest_configure
+import rosutil  # noqa: E402
+
+globals().update(rosutil.workspace_fixtures())
 
 
 @pytest.fixture(scope="session")
