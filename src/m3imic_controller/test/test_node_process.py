@@ -116,6 +116,17 @@ class Rig:
         assert res is not None, "service call timed out"
         return res
 
+    def wait_commands_through(self, t: float, timeout: float = 30.0) -> None:
+        """Until a command stamped at or after ``t`` (sim seconds) has arrived. The /clock reader keeps the
+        newest, the /joint_command reader a queue of 100: on a busy machine this process may still be
+        draining commands from a second ago when the clock says ``t``."""
+        def stamp(c) -> float:
+            return c.header.stamp.sec + 1e-9 * c.header.stamp.nanosec
+
+        ok = self.graph.spin_until(lambda: bool(self.commands) and stamp(self.commands[-1]) >= t - 1e-6, timeout)
+        last = stamp(self.commands[-1]) if self.commands else None
+        assert ok, f"no command stamped at or after t={t:.3f} s arrived (last at {last})"
+
     def check_commands(self, since: int = 0) -> np.ndarray:
         """Every command since ``since`` is finite and, when position-controlled, within the soft limits."""
         P = []
@@ -267,6 +278,7 @@ def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, sw
     err = np.abs(np.asarray(js[0].position) - robot.DEFAULT_JOINT_POS)
     # nominal PD gains alone leave a gravity sag (the torso on waist_pitch: ~0.2 rad)
     assert np.median(err) < 0.03 and err.max() < 0.3, f"{robot.JOINT_NAMES[int(err.argmax())]} is {err.max():.3f} rad off"
+    rig.wait_commands_through(t_standby + 1.0)
     np.testing.assert_allclose(rig.check_commands()[-1], robot.DEFAULT_JOINT_POS, atol=1e-12)  # STANDBY holds default
 
     # a reference arrives -> TRACKING (enabled from the start by auto_enable)
@@ -283,6 +295,7 @@ def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, sw
     assert res.success, res.message
     t_switch = rig.clock
     ros_graph.spin_until(lambda: rig.clock >= t_switch + 1.5, 30.0)
+    rig.wait_commands_through(t_switch + 1.5)
     assert rig.status[-1].modality == "ee" and rig.status[-1].state == "TRACKING"
     P = rig.check_commands(n0 - 1)
     assert len(P) > 50
