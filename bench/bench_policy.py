@@ -182,6 +182,14 @@ def summarize(path: str, name: str) -> dict:
     }  # fmt: skip
     if "dropped_references" in d.files:
         row["dropped_references"] = int(d["dropped_references"])
+    if "prewarm" in d.files and d["prewarm"].size and "wall" in d.files and track.any():
+        # how long before each tracking tick its prewarm started (prewarm_lead as it happened)
+        w, pw = d["wall"][track], np.sort(d["prewarm"])
+        i = np.searchsorted(pw, w) - 1
+        ok = i >= 0
+        lead = (w[ok] - pw[i[ok]]) * 1e3
+        lead = lead[lead < PERIOD * 1e3]
+        row["prewarm_lead_ms"] = {"p1": pct(lead, 1), "p50": pct(lead, 50), "n": int(lead.size)}
     return row
 
 
@@ -282,6 +290,9 @@ def main() -> int:
         print(f"{r['name']:<16}{r['seconds']:>6.0f}{c['p50']:>10.3f}{c['p99']:>8.3f}{c['max']:>8.2f}"
               f"{j['p50']:>10.3f}{j['p99']:>8.3f}{j['max']:>8.2f}{r['missed_ticks']:>8}"
               f"{r['loadavg_1min_start']:>6.1f}-{r['loadavg_1min_end']:<4.1f}")  # fmt: skip
+        if "prewarm_lead_ms" in r:
+            pl = r["prewarm_lead_ms"]
+            print(f"{'':<16}prewarm started {pl['p50']:.2f} ms (p50; p1 {pl['p1']:.2f}) before the tick, {pl['n']} ticks")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
     return 0

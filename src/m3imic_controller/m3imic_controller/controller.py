@@ -345,6 +345,26 @@ class PolicyController:
             return self.last_action  # hold the previous action
         return self._fade.apply(now, a) if self._fade is not None else a
 
+    def prewarm(self, now: float) -> bool:
+        """Run the next tick's network work now, on the newest inputs, and discard the result.
+
+        Called a few ms before a tick (the node's ``prewarm_lead``): on a machine whose other work
+        evicts the policy's weights and the interpreter's code from the caches between two ticks
+        20 ms apart, the tick's forward pass then runs warm (about half the time). Nothing the tick
+        decides changes: the state machine is not stepped, nothing is published, and the only state
+        kept is the latent of a newly arrived reference, which the tick would compute from the same
+        window (so its commands are the same bit for bit). Returns whether the network ran.
+        """
+        if self.sm.state is not State.TRACKING:
+            return False
+        st = self.robot_state()
+        if st is None or self.fresh_reference(self.modality, now) is None:
+            return False
+        try:
+            return self._policy_action(st, self.modality, now) is not None
+        except PolicyOutputError:
+            return False  # the tick itself meets it and handles it
+
     def waits_for_reference(self, now: float, period: float) -> bool:
         """True when this tick's decision would use a reference that lags the clock but is still fresh.
 

@@ -108,6 +108,10 @@ PARAMETERS = {
         description="handle reference messages (parse, window, with encode_on_arrival the encoder) on a worker "
                     "thread, beside the tick instead of before it on the executor thread; a window is stored "
                     "with its latent, and a tick that finds a window not encoded encodes it itself", read_only=True)),
+    "prewarm_lead": (0.0, _float(
+        "wall clock only: this long before each tick, run the tick's network work on the newest inputs and "
+        "discard it, so that the tick runs with warm caches (same commands; costs one more forward pass "
+        "per period) [s]; 0 = off", 0.0, 0.015)),
     "trace_observations": (True, ParameterDescriptor(description="run traced recordings of the observation functions (same numbers, faster)", read_only=True)),
     "timing_log": ("", ParameterDescriptor(description="write per-tick timings (npz) here on exit; '' = off (benchmark)", read_only=True)),
 }
@@ -226,8 +230,17 @@ class PolicyNode(Node):
         self._log_period: list[float] = []
         self._log_wall: list[float] = []
         self._log_state: list[str] = []
+        self._log_prewarm: list[float] = []  # perf_counter at each prewarm that ran the network
 
         self.timer = self.create_timer(self.period, self.on_tick)  # node clock: wall or /clock
+        # prewarm: a second timer of the same period on the same clock, phased prewarm_lead before the
+        # tick timer (set up by the first tick, from the tick timer's own next due time)
+        self._prewarm_lead = p["prewarm_lead"]
+        if self._prewarm_lead > 0 and self.get_parameter("use_sim_time").value:
+            self.get_logger().warn("prewarm_lead is for the wall clock; ignored under use_sim_time")
+            self._prewarm_lead = 0.0
+        self._prewarm_timer = None
+        self.prewarms = 0
         # status and diagnostics are for people and monitors: wall-clock rates even under sim time
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["status_rate"], self.publish_status, clock=self._steady)
@@ -429,6 +442,8 @@ class PolicyNode(Node):
         res = self.ctl.tick(now)
         if res.command is not None:
             self.pub_cmd.publish(self._command_msg(res.command, now))
+        if self._prewarm_lead > 0 and self._prewarm_timer is None:
+            self._schedule_prewarm()
         if self._ref_wait > 0:  # lockstep: an instant without a command is ticked again when inputs arrive
             self._unticked = now if res.command is None else None
         compute = time.perf_counter() - t0
@@ -458,6 +473,29 @@ class PolicyNode(Node):
         self._seen_transitions = sm.transitions
         if self.ctl.sm.refusals and self.ctl.sm.state is State.STANDBY and "refused" in self.ctl.sm.reason:
             self.warn(self.ctl.sm.reason)
+
+    def _schedule_prewarm(self) -> None:
+        """A one-shot due ``prewarm_lead`` before the next tick, which then starts the periodic prewarm
+        timer: both timers count periods from their start on the same clock, so the lead stays fixed."""
+        lead_ns = int(self._prewarm_lead * 1e9)
+        first = max(self.timer.time_until_next_call() - lead_ns, 0)
+
+        def start() -> None:
+            once.cancel()
+            self.destroy_timer(once)
+            self._prewarm_timer = self.create_timer(self.period, self._prewarm)
+            self._prewarm()
+
+        once = self.create_timer(first * 1e-9, start)
+        self._prewarm_timer = once
+
+    @_locked
+    def _prewarm(self) -> None:
+        t0 = time.perf_counter()
+        if self.ctl.prewarm(self.now()):
+            self.prewarms += 1
+            if self.timing_log:
+                self._log_prewarm.append(t0)
 
     def _command_msg(self, cmd, now: float) -> JointCommand:
         return self._cmd_msg.fill(cmd, now)
@@ -511,6 +549,7 @@ class PolicyNode(Node):
             "dropped_references": str(s.dropped_references), "invalid_inputs": str(s.invalid_inputs),
             "drop_reasons": ", ".join(f"{k}={v}" for k, v in sorted(self.ctl.drop_reasons.items())) or "none",
             "policy": self.runner.source, "last_problem": self.ctl.last_problem or "none",
+            "prewarms": str(self.prewarms),
         }  # fmt: skip
         d.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
         arr = DiagnosticArray(status=[d])
@@ -531,6 +570,7 @@ class PolicyNode(Node):
         if self.timing_log:
             np.savez(self.timing_log, compute=np.array(self._log_compute), period=np.array(self._log_period),
                      wall=np.array(self._log_wall), state=np.array(self._log_state), modality=self.ctl.modality,
+                     prewarm=np.array(self._log_prewarm),
                      dropped_references=self.ctl.dropped_references, invalid_inputs=self.ctl.invalid_inputs)  # fmt: skip
 
 

@@ -83,12 +83,17 @@ class ObservationBuilder:
 
     ``traced=True`` runs traced recordings of the m3imic_core functions
     (identical numbers, a fraction of the Python overhead); ``False`` calls
-    them eagerly.
+    them eagerly. ``numpy_proprioception`` (the default) computes the
+    per-tick proprioception with m3imic_core's NumPy twin
+    (``observations.proprioception_numpy``: the same terms, equal to float32
+    rounding, a tenth of the cost at batch one); windows, computed once per
+    reference, always come from the torch functions.
     """
 
-    def __init__(self, traced: bool = True) -> None:
+    def __init__(self, traced: bool = True, numpy_proprioception: bool = True) -> None:
         self._cache: dict[str, tuple[ReferenceWindow, torch.Tensor]] = {}
         self._f = _Traced() if traced else obs
+        self.numpy_proprioception = numpy_proprioception
         # The proprioception's six inputs as (1, n) float32 arrays written in place every tick, and
         # torch views of the same memory made once: no per-tick conversion copies or tensor objects.
         # Writing float64 into them rounds exactly as ``astype(np.float32)`` does, so the numbers are
@@ -115,6 +120,12 @@ class ObservationBuilder:
         return w
 
     def proprioception(self, state: RobotState, ref_root_quat: np.ndarray, last_action: np.ndarray) -> torch.Tensor:
+        """(1, 96) float32, a new tensor each call (never a view of a buffer the next call rewrites)."""
+        if self.numpy_proprioception:
+            out = np.empty((1, layout.PROPRIOCEPTION_DIM), dtype=np.float32)
+            obs.proprioception_numpy(state.root_quat, ref_root_quat, state.ang_vel, state.joint_pos - _DEFAULT,
+                                     state.joint_vel, last_action, out[0])  # fmt: skip
+            return torch.from_numpy(out)
         q, q_ref, gyro, jpos, jvel, act = self._buf
         np.copyto(q[0], state.root_quat)
         np.copyto(q_ref[0], ref_root_quat)

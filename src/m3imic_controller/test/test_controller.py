@@ -251,12 +251,13 @@ def test_clock_jump_back_does_not_keep_an_old_reference_fresh(runner):
 
 
 def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forward(switch_artifact_path):
-    """The same artifact run four ways — forward per tick (the path of artifacts without act), encode + act
-    in the tick (encode_on_arrival False, the default), encode on arrival + act per tick, and encode on
-    arrival on a second thread *while the tick runs* (the node's reference_thread: prepare_reference beside
-    the tick, store_reference after it) — fed the same moving robot state and moving references of all
-    three modalities through ramp, tracking and two blended modality switches: every command is
-    bit-identical to forward's with the references fed in the same order."""
+    """The same artifact run five ways — forward per tick (the path of artifacts without act), encode + act
+    in the tick (encode_on_arrival False, the default), the same with a prewarm before every tick (the
+    node's prewarm_lead), encode on arrival + act per tick, and encode on arrival on a second thread
+    *while the tick runs* (the node's reference_thread: prepare_reference beside the tick,
+    store_reference after it) — fed the same moving robot state and moving references of all three
+    modalities through ramp, tracking and two blended modality switches: every command is bit-identical
+    to forward's with the references fed in the same order."""
     import threading
 
     ee_pos, ee_quat = testing.default_ee_pose()
@@ -275,7 +276,7 @@ def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forw
         assert r.use_act is use_act
         ctl = make(r, modality="robot", ramp_duration=0.2, blend_duration=0.2, modality_blend_duration=0.2)
         ctl.encode_on_arrival = mode in ("arrival", "beside")
-        out, t = [], 0.0
+        out, t, prewarmed = [], 0.0, []
         for k in range(120):
             q = robot.DEFAULT_JOINT_POS + 0.03 * np.sin(0.3 * k + np.arange(29))
             ctl.on_joint_state(NAMES, q, 0.1 * np.cos(0.2 * k + np.arange(29)), t)
@@ -287,6 +288,8 @@ def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forw
             if k in (40, 80):
                 ok, msg = ctl.set_modality("human" if k == 40 else "ee", t)
                 assert ok, msg
+            if mode == "prewarm":  # the node's prewarm_lead: the network run on these inputs just before
+                prewarmed.append(ctl.prewarm(t))
             prepared = []
             worker = threading.Thread(target=lambda: prepared.extend(
                 ctl.prepare_reference(m, msg, t) for m, msg in msgs.items()))  # fmt: skip
@@ -301,6 +304,8 @@ def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forw
                 for m, msg in msgs.items():
                     assert ctl.on_reference(m, msg, t) == ""
             t += DT
+        if mode == "prewarm":
+            assert sum(prewarmed) > 80, "prewarm ran the network on too few ticks for the comparison to mean much"
         return ctl, out
 
     def same(a, b):
@@ -314,6 +319,7 @@ def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forw
     assert ctl_new._latents and ctl_tick._latents and not ctl_old._latents  # act ran on both act paths only
     same(new, old)
     same(in_tick, old)
+    same(run("prewarm")[1], old)
     states = [s for s, _ in new]
     assert states[-1] is State.TRACKING and ctl_new.modality == "ee"
     assert states.count(State.TRACKING) > 80

@@ -248,6 +248,33 @@ def test_states_tracking_stale_estop_and_malformed_references(ros_graph, start_n
     rig.wait_state("RAMP", 5.0)
 
 
+def test_prewarm_runs_the_network_before_each_tracking_tick(ros_graph, start_node, artifact_path):
+    """prewarm_lead (wall clock): a second timer runs the network shortly before each tick while
+    tracking; it is counted on /diagnostics, and the node tracks and commands as without it (that the
+    commands are the same bit for bit is tested ROS-free, test_controller)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    def prewarms() -> int:
+        msgs = ros_graph.collect(DiagnosticArray, "/diagnostics", 1, 10.0)
+        assert msgs, "no /diagnostics"
+        return int({kv.key: kv.value for kv in msgs[0].status[0].values}["prewarms"])
+
+    rig = Rig(ros_graph)
+    start_node(PKG, EXE, parameters={
+        "policy": str(artifact_path), "modality": "robot", "ramp_duration": 0.2, "auto_enable": True,
+        "reference_timeout": 0.5, "state_timeout": 1.0, "prewarm_lead": 0.004,
+    })  # fmt: skip
+    rig.wait_state("STANDBY", 60.0)
+    assert prewarms() == 0  # only tracking runs the network
+    rig.modalities = {"robot"}
+    rig.wait_state("TRACKING", 10.0)
+    n0, first = len(rig.commands), prewarms()
+    ros_graph.spin_for(2.0)
+    assert prewarms() >= first + 50  # ~100 ticks in 2 s on an idle machine
+    assert rig.status[-1].state == "TRACKING"
+    assert len(rig.check_commands(n0)) >= 50
+
+
 @pytest.mark.parametrize("encoding", [
     {},  # the default: encode + act in the tick, one executor thread
     {"encode_on_arrival": True, "reference_thread": True},  # encoder on the reference worker, beside the tick

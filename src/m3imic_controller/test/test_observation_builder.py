@@ -84,8 +84,8 @@ def test_windows_equal_batched_observation_functions_without_the_training_packag
         torch.testing.assert_close(builder.window(message_window(clip, m, t)), expected[m], rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("traced", [True, False])
-def test_proprioception_equals_the_batched_training_call(traced):
+@pytest.mark.parametrize("traced,numpy_proprio", [(True, True), (True, False), (False, False)])
+def test_proprioception_equals_the_batched_training_call(traced, numpy_proprio):
     B = 5
     q_robot = rot.quat_normalize(RNG.standard_normal((B, 4)))
     q_ref = rot.quat_normalize(RNG.standard_normal((B, 4)))
@@ -95,12 +95,14 @@ def test_proprioception_equals_the_batched_training_call(traced):
     last = RNG.standard_normal((B, 29))
     f32 = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
     train = obs.proprioception(f32(q_robot), f32(q_ref), f32(gyro), f32(jpos - robot.DEFAULT_JOINT_POS), f32(jvel), f32(last))
-    builder = ob.ObservationBuilder(traced=traced)
+    builder = ob.ObservationBuilder(traced=traced, numpy_proprioception=numpy_proprio)
     for i in range(B):
         st = RobotState(jpos[i], jvel[i], q_robot[i], gyro[i], 0.0, 0.0)
         p = builder.proprioception(st, q_ref[i], last[i])
         assert p.shape == (1, layout.PROPRIOCEPTION_DIM)
-        # same functions, same float32 inputs; only q - q_default is formed in float64 first
+        # same functions, same float32 inputs; only q - q_default is formed in float64 first (and the
+        # NumPy twin does the rotation in float64, rounding once)
+        assert p.dtype == torch.float32
         torch.testing.assert_close(p[0], train[i], rtol=0, atol=1e-6)
     s = layout.term_slices(layout.PROPRIOCEPTION_TERMS)
     st = RobotState(robot.DEFAULT_JOINT_POS.copy(), np.zeros(29), np.array([1.0, 0, 0, 0]), np.zeros(3), 0, 0)
@@ -111,7 +113,8 @@ def test_proprioception_equals_the_batched_training_call(traced):
 
 def test_traced_and_eager_observations_are_identical():
     clip = random_clip()
-    eager, traced = ob.ObservationBuilder(traced=False), ob.ObservationBuilder(traced=True)
+    eager = ob.ObservationBuilder(traced=False, numpy_proprioception=False)
+    traced = ob.ObservationBuilder(traced=True, numpy_proprioception=False)
     for m in layout.MODALITIES:
         ref = message_window(clip, m, 4)
         torch.testing.assert_close(traced.window(ref), eager.window(ref), rtol=0, atol=0)
@@ -128,7 +131,7 @@ def test_proprioception_in_place_buffers_equal_a_fresh_conversion(traced):
     array afresh gives, and a returned tensor does not change when the next tick reuses the buffers."""
     f = ob._Traced() if traced else obs
     conv = lambda a: torch.from_numpy(np.ascontiguousarray(a, dtype=np.float32))[None]  # noqa: E731  (the old path)
-    builder = ob.ObservationBuilder(traced=traced)
+    builder = ob.ObservationBuilder(traced=traced, numpy_proprioception=False)
     outs, expected = [], []
     for _ in range(20):
         q, q_ref = rot.quat_normalize(RNG.standard_normal(4)), rot.quat_normalize(RNG.standard_normal(4))
@@ -142,3 +145,24 @@ def test_proprioception_in_place_buffers_equal_a_fresh_conversion(traced):
         outs.append(builder.proprioception(st, q_ref, last))
     for got, exp in zip(outs, expected):
         torch.testing.assert_close(got, exp, rtol=0, atol=0)
+
+
+def test_numpy_proprioception_returns_fresh_tensors_equal_to_torch_to_float32_rounding():
+    """The default per-tick path: the NumPy twin of the torch function, within float32 rounding of it
+    for random states (here at batch one, each tick), and a returned tensor is not overwritten by the
+    next call (the controller may hold one while it computes a second for a modality cross-fade)."""
+    torch_b = ob.ObservationBuilder(traced=True, numpy_proprioception=False)
+    numpy_b = ob.ObservationBuilder()
+    assert numpy_b.numpy_proprioception
+    outs, expected = [], []
+    for _ in range(50):
+        q, q_ref = rot.quat_normalize(RNG.standard_normal(4)), rot.quat_normalize(RNG.standard_normal(4))
+        st = RobotState(robot.DEFAULT_JOINT_POS + RNG.standard_normal(29), 3 * RNG.standard_normal(29), q,
+                        RNG.standard_normal(3), 0.0, 0.0)  # fmt: skip
+        last = RNG.standard_normal(29)
+        outs.append(numpy_b.proprioception(st, q_ref, last))
+        expected.append(torch_b.proprioception(st, q_ref, last))
+    for got, exp in zip(outs, expected):
+        assert got.shape == (1, layout.PROPRIOCEPTION_DIM) and got.dtype == torch.float32
+        torch.testing.assert_close(got, exp, rtol=0, atol=1e-6)  # torch rotates in float32: a few ulp of 1
+    assert len({o.data_ptr() for o in outs}) == len(outs)

@@ -10,9 +10,11 @@ Frames: ``*_w`` world, ``*_b`` robot anchor (pelvis) frame. Quaternions wxyz.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from m3imic_core import layout
+from m3imic_core import rotations as npr
 from m3imic_core import torch_rotations as tr
 
 
@@ -80,6 +82,36 @@ def proprioception(
         [orientation_error_6d(robot_quat_w, ref_root_quat_w), ang_vel_b, joint_pos_rel, joint_vel, last_action],
         dim=-1,
     )
+
+
+_PROPRIO_SLICES = layout.term_slices(layout.PROPRIOCEPTION_TERMS)
+
+
+def proprioception_numpy(
+    robot_quat_w: np.ndarray,
+    ref_root_quat_w: np.ndarray,
+    ang_vel_b: np.ndarray,
+    joint_pos_rel: np.ndarray,
+    joint_vel: np.ndarray,
+    last_action: np.ndarray,
+    out: np.ndarray,
+) -> np.ndarray:
+    """:func:`proprioception` for one robot, in NumPy, written into ``out`` (96,) (e.g. float32).
+
+    The deployed policy's per-tick call. At batch one torch's per-operation dispatch is the cost, not
+    the arithmetic: the ~15 tiny operations of ``proprioception`` took 0.5 ms per 20 ms tick on the
+    project's machine, more than the actor network; these NumPy twins (the same rotation formulas of
+    :mod:`m3imic_core.rotations`, in float64, rounded once into ``out``) take a tenth of that. Terms
+    and order come from ``layout.PROPRIOCEPTION_TERMS``; a test checks agreement with
+    :func:`proprioception` to float32 rounding.
+    """
+    s = _PROPRIO_SLICES
+    out[s["anchor_orientation_error_6d"]] = npr.quat_to_6d(npr.quat_mul(npr.quat_conjugate(robot_quat_w), ref_root_quat_w))
+    out[s["base_angular_velocity"]] = ang_vel_b
+    out[s["joint_position_rel"]] = joint_pos_rel
+    out[s["joint_velocity"]] = joint_vel
+    out[s["last_action"]] = last_action
+    return out
 
 
 def proprioception_noise_scale(dtype=torch.float32) -> torch.Tensor:
