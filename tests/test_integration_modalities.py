@@ -62,10 +62,11 @@ def test_stack_tracks_the_builtin_clip(modality, clip, ros_graph, start_node, tm
     # paused instant once it has the robot state and the window, and the sim applies that command in the
     # first period after the resume (before 2026-12-13 that period was always an idle advance in DAMPING).
     # The policy waits for a matched /joint_command subscriber before sending it, but that may be the sim
-    # alone: the monitor, whose log these counts come from, can still miss it (seen in ~1 of 10 runs:
-    # the run itself bit-identical, frame 0 counted as not commanded) — and were the sim the one to miss
-    # it, frame 0 would be its idle advance, as before. One more idle advance is allowed for a loop
-    # stalled a whole second on a loaded machine.
+    # alone; the start gate also waits for the monitor's reader, whose log these counts come from, to be
+    # matched with the policy's writer (before that, ~1 run in 10 counted frame 0 — once frames 0 and 1 —
+    # as not commanded while the run itself was bit-identical) — and were the sim the one to miss it,
+    # frame 0 would be its idle advance, as before. One more idle advance is allowed for a loop stalled a
+    # whole second on a loaded machine.
     assert res["commands"] >= res["frames"] - 2, (res["commands"], res["frames"])
     assert "TRACKING" in res["policy_states"] and "DAMPING" not in res["policy_states"], res["policy_states"]
     # The start gate (StackRun.start): the sim resumes only once the policy holds the reference window for
@@ -73,8 +74,10 @@ def test_stack_tracks_the_builtin_clip(modality, clip, ros_graph, start_node, tm
     # (lockstep_reference_wait), so the policy commands TRACKING from the first frame (its command for the
     # paused instant; frame 1 when that one was not seen, see above) and on every frame after, whatever the
     # load: a late reference holds the loop instead of costing frames.
-    assert res["first_tracking_frame"] in (0, 1), (res["first_tracking_frame"], res["policy_states"])
-    assert res["tracking_fraction"] >= 0.99, (res["tracking_fraction"], res["reference_lag_max_s"])
+    assert res["first_tracking_frame"] in (0, 1), (res["first_tracking_frame"], res["policy_states"],
+                                                   res["untracked_frames"][:5], res["commands_lost"])  # fmt: skip
+    assert res["tracking_fraction"] >= 0.99, (res["tracking_fraction"], res["reference_lag_max_s"],
+                                              res["untracked_frames"], res["commands"], res["commands_lost"])  # fmt: skip
     assert res["success"], f"{res['failure_reasons']} at {res['failure_time_s']} s"
     assert res["mpkpe_mm"] < MAX_MPKPE_MM[modality], f"E_mpkpe {res['mpkpe_mm']:.1f} mm"
     assert res["mpjae_rad"] < 0.35

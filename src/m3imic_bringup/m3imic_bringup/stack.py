@@ -219,11 +219,24 @@ class Monitor:
         n.create_subscription(Odometry, "/sim/ground_truth/odom", lambda m: self._part(m, "odom"), be)
         n.create_subscription(JointState, "/joint_states", lambda m: self._part(m, "joints"), be)
         ref_type = {"robot": RobotReference, "human": HumanPoseReference, "ee": EndEffectorReference}[modality]
-        n.create_subscription(ref_type, REFERENCE_TOPICS[modality], self._on_reference, 10)
+        # commands and references are scored per period too (tracking fraction, first tracking frame, the
+        # reference start): the same backlog. With 100 a monitor slower than the lockstep loop (it parses
+        # every body pose) lost the oldest commands of a run — a tracking fraction of 0.75-0.92 in ~1 of 7
+        # loaded runs whose physics was bit-identical
+        deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        n.create_subscription(ref_type, REFERENCE_TOPICS[modality], self._on_reference, deep)
         n.create_subscription(PolicyStatus, "/policy/status", self._on_policy, 10)
         n.create_subscription(SimStatus, "/sim/status", self._on_sim, 10)
         n.create_subscription(ReferenceStatus, "/reference/status", self._on_ref_status, 10)
-        n.create_subscription(JointCommand, "/joint_command", self._on_command, 100)
+        # matched: the start gate waits for the policy's command writer to be matched with this reader
+        # (announced in the graph is not matched: a command sent in between is never delivered here);
+        # message_lost: commands the middleware reports lost, for the run's result
+        from rclpy.event_handler import SubscriptionEventCallbacks
+
+        self.command_writers_matched = 0
+        self.commands_lost = 0
+        events = SubscriptionEventCallbacks(matched=self._on_command_matched, message_lost=self._on_command_lost)
+        n.create_subscription(JointCommand, "/joint_command", self._on_command, deep, event_callbacks=events)
         n.create_subscription(Clock, "/clock", self._on_clock, 10)
         self.cli_reset = n.create_client(ResetRobot, "/sim/reset")
         self.cli_pause = n.create_client(SetBool, "/sim/pause")
@@ -287,6 +300,12 @@ class Monitor:
 
     def _on_ref_status(self, msg) -> None:
         self.reference_status = msg
+
+    def _on_command_matched(self, status) -> None:
+        self.command_writers_matched = status.current_count
+
+    def _on_command_lost(self, status) -> None:
+        self.commands_lost = status.total_count
 
     def _on_command(self, msg) -> None:
         self.commands += 1
@@ -420,14 +439,16 @@ class StackRun:
             # nodes' /clock subscriptions announced: a reference that reaches the policy late leaves the
             # robot in STANDBY while the clip runs on (and a free robot sags away from the clip's pose,
             # until the policy refuses the reference as too far)
+            # (and the policy's /joint_command writer matched with the monitor, which scores every command)
             return (m.policy_status is not None and n.count_publishers(topic) > 0
-                    and n.count_subscribers(topic) >= 2 and n.count_subscribers("/clock") >= 3)  # fmt: skip
+                    and n.count_subscribers(topic) >= 2 and n.count_subscribers("/clock") >= 3
+                    and m.command_writers_matched > 0)  # fmt: skip
 
         if not self.spin_until(up, startup_timeout):
             raise RuntimeError(f"stack not up after {startup_timeout:.0f} s (policy status seen: "
                                f"{m.policy_status is not None}, {topic}: {n.count_publishers(topic)} publishers, "
                                f"{n.count_subscribers(topic)} subscribers; /clock: {n.count_subscribers('/clock')} "
-                               "subscribers)")  # fmt: skip
+                               f"subscribers; /joint_command writers matched: {m.command_writers_matched})")  # fmt: skip
         self.spin_for(1.0)  # let DDS match the endpoints it has just announced
         self.log(f"[stack] all nodes up after {time.monotonic() - self.wall_start:.1f} s; waiting for the "
                  "policy's first reference")  # fmt: skip
@@ -491,10 +512,12 @@ class StackRun:
         if not self.spin_until(progress, timeout):
             return False
         # The command of the last scored period produced the sample that ended the run, but the two come
-        # on different topics: take the command too, or the last frame would count as not commanded.
+        # on different topics, each with its own backlog in a busy monitor (seen: the commands of the last
+        # 40 frames still queued when the samples were complete): take the commands too, or those frames
+        # would count as not commanded. Commands really lost still show (untracked_frames: "none").
         last = self.recorder.last_frame - 1
         self.spin_until(lambda: any((self.recorder.frame_at(t) or -1) >= last for t, _ in self.monitor.command_log[-3:]),
-                        2.0)  # fmt: skip
+                        15.0)  # fmt: skip
         return True
 
     def close(self) -> dict[str, int]:
@@ -518,6 +541,8 @@ class StackRun:
             "commands": m.commands, "nonfinite_commands": m.nonfinite_commands,
             "first_tracking_frame": self.first_tracking_frame(),
             "tracking_fraction": self.tracking_fraction(),  # from the commands (exact), not /policy/status
+            "untracked_frames": self.untracked_frames(),
+            "commands_lost": m.commands_lost,  # as the middleware reports them to the monitor
             "reference_lag_max_s": m.reference_lag_max,
             "curve_frames": list(self.recorder.frames), "curve_mpkpe_mm": list(self.recorder.acc.curve_mpkpe_mm),
             "wall_s": None if self.wall_tracking is None else time.monotonic() - self.wall_tracking,
@@ -536,12 +561,23 @@ class StackRun:
                 return f
         return None
 
-    def tracking_fraction(self) -> float:
-        """Share of the scored periods (frames 0 … last − 1 command frames 1 … last) driven by the policy."""
-        kinds = {}
+    def _command_kinds(self) -> dict[int, str]:
+        """Clip frame -> kind of the first command the monitor received stamped at it."""
+        kinds: dict[int, str] = {}
         for stamp, kind in self.monitor.command_log:
             f = self.recorder.frame_at(stamp)
             if f is not None:
                 kinds.setdefault(f, kind)
+        return kinds
+
+    def tracking_fraction(self) -> float:
+        """Share of the scored periods (frames 0 … last − 1 command frames 1 … last) driven by the policy."""
+        kinds = self._command_kinds()
         n = self.recorder.last_frame
         return sum(kinds.get(f) == "TRACKING" for f in range(n)) / max(n, 1)
+
+    def untracked_frames(self) -> list[tuple[int, str]]:
+        """(frame, kind) of the scored periods not driven by the policy; kind "none" where the monitor
+        received no command stamped at that frame (the diagnosis of a low ``tracking_fraction``)."""
+        kinds = self._command_kinds()
+        return [(f, kinds.get(f, "none")) for f in range(self.recorder.last_frame) if kinds.get(f) != "TRACKING"]

@@ -286,10 +286,14 @@ def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, sw
     rosutil.require_workspace(("m3imic_msgs", "m3imic_controller", "m3imic_sim"))
     rig = Rig(ros_graph, sim_time=True)
     # the rig's references follow /clock from this test process, outside the lockstep loop: without the
-    # wait a busy machine lets them fall more than reference_timeout behind (TRACKING -> STANDBY at random)
+    # wait a busy machine lets them fall more than reference_timeout behind (TRACKING -> STANDBY at random).
+    # The wait holds only ticks whose reference is still fresh, and in STANDBY the loop runs free: a rig
+    # starved for a moment sends its first reference stamped far behind the clock, so the timeouts here are
+    # generous (2 s of sim time) — else that reference is stale on arrival and TRACKING never starts.
     start_node(PKG, EXE, parameters={
         "policy": str(switch_artifact_path), "modality": "robot", "ramp_duration": 2.0,
-        "use_sim_time": True, "auto_enable": True, "lockstep_reference_wait": 0.5, **encoding,
+        "use_sim_time": True, "auto_enable": True, "lockstep_reference_wait": 0.5,
+        "reference_timeout": 2.0, "reference_max_age": 5.0, **encoding,
     })  # fmt: skip
     rig.wait_state("WAIT", 90.0)  # no robot state yet: nothing commanded
     assert not rig.commands
