@@ -241,6 +241,7 @@ class PolicyNode(Node):
             self._prewarm_lead = 0.0
         self._prewarm_timer = None
         self.prewarms = 0
+        self.prewarm_rephases = 0
         # status and diagnostics are for people and monitors: wall-clock rates even under sim time
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["status_rate"], self.publish_status, clock=self._steady)
@@ -492,6 +493,16 @@ class PolicyNode(Node):
     @_locked
     def _prewarm(self) -> None:
         t0 = time.perf_counter()
+        # A late start (the first ticks run cold: the one-shot can fire many ms late) leaves this timer
+        # off its phase for good, as timers keep the phase they started with: drop it, and the next tick
+        # schedules it again. Warming 10 ms early warms little; 1 ms late would delay the tick.
+        due = self.timer.time_until_next_call()
+        if due is not None and abs(due * 1e-9 - self._prewarm_lead) > max(0.001, 0.25 * self._prewarm_lead):
+            self._prewarm_timer.cancel()
+            self.destroy_timer(self._prewarm_timer)
+            self._prewarm_timer = None
+            self.prewarm_rephases += 1
+            return
         if self.ctl.prewarm(self.now()):
             self.prewarms += 1
             if self.timing_log:
@@ -549,7 +560,7 @@ class PolicyNode(Node):
             "dropped_references": str(s.dropped_references), "invalid_inputs": str(s.invalid_inputs),
             "drop_reasons": ", ".join(f"{k}={v}" for k, v in sorted(self.ctl.drop_reasons.items())) or "none",
             "policy": self.runner.source, "last_problem": self.ctl.last_problem or "none",
-            "prewarms": str(self.prewarms),
+            "prewarms": str(self.prewarms), "prewarm_rephases": str(self.prewarm_rephases),
         }  # fmt: skip
         d.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
         arr = DiagnosticArray(status=[d])
