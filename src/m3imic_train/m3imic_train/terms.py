@@ -63,6 +63,15 @@ def anchor_lin_vel(s: TrackingState, sigma: float) -> torch.Tensor:
     return _exp(err, sigma)
 
 
+def anchor_position(s: TrackingState, sigma: float) -> torch.Tensor:
+    """Global anchor (pelvis) position, world frame, not re-anchored: the one term that sees a robot
+    falling behind (or drifting off) the reference — body positions are re-anchored to the robot's
+    xy, and the velocity terms (σ 1.0) barely mind 0.3 m/s. Off by default (not in the method's
+    table; the BeyondMimic lineage has it at weight 0.5, σ 0.3, docs/training.md "E_vel")."""
+    err = (s.ref_body_pos[:, ANCHOR] - s.body_pos[:, ANCHOR]).square().sum(-1)
+    return _exp(err, sigma)
+
+
 def anchor_orientation(s: TrackingState, sigma: float) -> torch.Tensor:
     err = tr.quat_error_angle(s.ref_body_quat[:, ANCHOR], s.body_quat[:, ANCHOR]).square()
     return _exp(err, sigma)
@@ -119,6 +128,7 @@ REWARD_TERMS: dict[str, tuple] = {
     "action_rate": (action_rate, -0.1, 0.0),
     "joint_limit": (joint_limit, -10.0, 0.0),
     "undesired_contacts": (undesired_contacts, -0.1, 0.0),
+    "anchor_position": (anchor_position, 0.0, 0.3),  # off: an option, see anchor_position
 }
 
 

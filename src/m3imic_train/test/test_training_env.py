@@ -98,6 +98,16 @@ def test_rewards_on_hand_built_errors():
     s.contact_force = torch.zeros(1, 12, 3)
     s.contact_force[0, 0, 2] = 5.0
     assert terms.undesired_contacts(s).item() == 1.0
+    # the global anchor term sees what re-anchoring hides: the whole robot 0.3 m behind the reference
+    s = _perfect_state(1)
+    s.body_pos = s.body_pos + torch.tensor([-0.3, 0.0, 0.0])
+    s.reanchor()
+    torch.testing.assert_close(terms.body_position(s, 0.3), torch.ones(1))
+    torch.testing.assert_close(terms.anchor_position(s, 0.3), torch.exp(torch.tensor([-1.0])))
+    # off by default; a weight turns it on
+    assert "anchor_position" not in terms.compute_rewards(s, {}, dt=1.0)[1]
+    _, parts = terms.compute_rewards(s, {"anchor_position": 0.5}, dt=1.0)
+    torch.testing.assert_close(parts["anchor_position"], 0.5 * torch.exp(torch.tensor([-1.0])))
 
 
 def test_terminations():
