@@ -98,7 +98,7 @@ def test_faults_reference_restart_flood_readme_examples_estop_policy_stop(ros_gr
     run = StackRun(cfg, start_node, ros_graph.context)
     node = run.monitor.node
     cmds: list = []
-    node.create_subscription(JointCommand, "/joint_command", cmds.append, 100)
+    node.create_subscription(JointCommand, "/joint_command", cmds.append, 1000)  # a deep backlog loses nothing
     pub_ref = node.create_publisher(RobotReference, "/reference/robot", 10)
     pub_ee = node.create_publisher(EndEffectorReference, "/reference/ee", 10)
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -184,9 +184,15 @@ def test_faults_reference_restart_flood_readme_examples_estop_policy_stop(ros_gr
         n0 = len(cmds)
         pub_estop.publish(Bool(data=True))
         _wait_state(run, "DAMPING", 30.0)
-        n1 = len(cmds)
-        run.spin_until(lambda: len(cmds) > n1 + 5, 30.0)
-        kp_zero = [max(c.kp) == 0.0 for c in cmds[n0:]]
+
+        # /policy/status and /joint_command come through separate queues of this process: on a busy
+        # machine the commands may still be draining a backlog from before the E-stop when the status
+        # already says DAMPING. Wait for five commands after the first damped one.
+        def damped_commands() -> list[bool]:
+            return [max(c.kp) == 0.0 for c in cmds[n0:]]
+
+        run.spin_until(lambda: True in damped_commands() and len(damped_commands()) - damped_commands().index(True) > 5, 30.0)
+        kp_zero = damped_commands()
         assert any(kp_zero), "DAMPING must command kp = 0"
         first = kp_zero.index(True)  # commands still in flight when the E-stop landed come before it
         assert all(kp_zero[first:]), "once damping, every command must have kp = 0"

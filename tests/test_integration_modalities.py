@@ -8,9 +8,11 @@ it with the shipped policy (``m3imic_core/policies/default.pt``) and scores
 the run from the sim's ground truth with ``m3imic_core.tracking_metrics``,
 the training evaluation's definitions.
 
-Thresholds fit the SHIPPED policy, which is an early training snapshot
-(iteration 825 of loco_v3): free-standing it falls after ~1.4 s of the walk
-(``docs/parity.md``), so these tests hold the pelvis on the sim's gantry
+Thresholds fit the SHIPPED policy, a training snapshot that is not yet robust
+free-standing (iteration 3762 of loco_v3 tracks this walk for 4 s from rest in
+``docs/parity.md``, yet falls at 2.08 s in ``make demo`` when its first
+period is a standby one; iteration 825, for which the numbers below were
+measured, fell after ~1.4 s), so these tests hold the pelvis on the sim's gantry
 (``hold_base``) and check that the graph runs end to end without a fall, a
 non-finite command or a missing frame, that the policy tracks from the
 first command after the start gate on every frame, and that the
