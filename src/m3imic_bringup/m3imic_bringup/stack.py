@@ -103,6 +103,9 @@ def node_parameters(cfg: StackConfig, clip: ReferenceClip) -> dict[str, tuple[st
            "use_sim_time": True, "start_max_joint_error": 1.0}  # fmt: skip
     if cfg.clock_mode == "lockstep":  # hold a tick until the window for its period has arrived
         pol["lockstep_reference_wait"] = 0.8  # below the sim's lockstep_idle_timeout (1 s), which would advance in DAMPING
+        # the sim stands paused at the clip's first frame until the start gate: the policy's first tick waits
+        # there for the first window (else its clock and robot state, arriving first, get frame 0 a STANDBY)
+        pol["lockstep_first_window_wait"] = 10.0
     if cfg.policy:
         pol["policy"] = str(cfg.policy)
     pol.update(cfg.policy_params)

@@ -92,6 +92,11 @@ PARAMETERS = {
         "use_sim_time only: while enabled, hold a tick whose reference is fresh but older than half a period "
         "(publish nothing, so a lockstep sim waits) until the window for this tick arrives, at most this long "
         "per tick [s, wall]; 0 = off", 0.0, 5.0)),
+    "lockstep_first_window_wait": (0.0, _float(
+        "use_sim_time with lockstep_reference_wait only: while enabled, hold the first tick that has robot state "
+        "until the first window of the active modality arrives, at most this long, once [s, wall]; for a sim "
+        "paused at a clip's first frame (the bringup sets it), so that the first instant is commanded with the "
+        "window, not STANDBY; 0 = off (a running lockstep sim would advance damped while it waits)", 0.0, 60.0)),
     "status_rate": (10.0, _float("/policy/status rate [Hz]", 0.1, 100.0)),
     "diagnostics_rate": (1.0, _float("/diagnostics rate [Hz]", 0.1, 10.0)),
     "stats_window": (500, _int("ticks over which status statistics are computed", 10, 100000)),
@@ -252,6 +257,8 @@ class PolicyNode(Node):
         # that stops costs at most reference_timeout / period held ticks before STANDBY)
         self._ref_wait = p["lockstep_reference_wait"] if self.get_parameter("use_sim_time").value else 0.0
         self._held_since: float | None = None
+        self._first_window_wait = p["lockstep_first_window_wait"] if self._ref_wait > 0 else 0.0
+        self._first_window_pending = self._first_window_wait > 0  # see _holds_tick
         self.held_ticks = 0
         self.held_timeouts = 0
         if self._ref_wait > 0:
@@ -343,7 +350,7 @@ class PolicyNode(Node):
             err = self.ctl.store_reference(prep)
             if err:
                 self.warn(f"dropped: {err}")
-            if self._held_since is not None and not self.ctl.waits_for_reference(self.now(), self.period):
+            if self._held_since is not None and not self._holds_tick(self.now()):
                 self._run_held_tick()
             self._tick_unticked_instant()
 
@@ -417,12 +424,24 @@ class PolicyNode(Node):
     # --------------------------------------------------------------- tick
     @_locked
     def on_tick(self) -> None:
-        if self._ref_wait > 0 and self.ctl.waits_for_reference(self.now(), self.period):
+        if self._ref_wait > 0 and self._holds_tick(self.now()):
             if self._held_since is None:
                 self._held_since = time.monotonic()
                 self.held_ticks += 1
             return
         self._tick()
+
+    def _holds_tick(self, now: float) -> bool:
+        """Lockstep: hold this tick (publish nothing, so the sim waits) for the window of its period —
+        a fresh reference that lags (the controller's rule) — or, enabled, for the very first window of
+        the active modality. Without the second, a sim paused at a clip's first frame (the bringup's start
+        gate) gets a STANDBY command for that instant whenever its clock and robot state reach this node
+        before the reference node's first window does, and the run starts a period late. The first-window
+        hold is bounded once (``lockstep_first_window_wait``); after that, no reference means STANDBY as before."""
+        if self.ctl.waits_for_reference(now, self.period):
+            return True
+        return (self._first_window_pending and self.ctl.sm.enabled and self.ctl.sm.state is not State.DAMPING
+                and self.ctl.robot_state() is not None and self.ctl.refs.get(self.ctl.modality) is None)  # fmt: skip
 
     def _run_held_tick(self) -> None:
         self._held_since = None
@@ -433,8 +452,12 @@ class PolicyNode(Node):
         """Wall-clock bound of a held tick: then it runs on the reference there is (fresh: it waited only
         because it lagged). The next tick may be held again; once the reference is stale no tick waits and
         the controller's staleness rule takes the policy to STANDBY."""
-        if self._held_since is not None and time.monotonic() - self._held_since > self._ref_wait:
+        if self._held_since is None:
+            return
+        first = self._first_window_pending and self.ctl.refs.get(self.ctl.modality) is None
+        if time.monotonic() - self._held_since > (self._first_window_wait if first else self._ref_wait):
             self.held_timeouts += 1
+            self._first_window_pending = False  # bounded once: a lockstep run without references still runs
             self._run_held_tick()
 
     def _tick(self) -> None:
