@@ -73,11 +73,13 @@ def test_stack_tracks_the_builtin_clip(modality, clip, ros_graph, start_node, tm
     assert "TRACKING" in res["policy_states"] and "DAMPING" not in res["policy_states"], res["policy_states"]
     # The start gate (StackRun.start): the sim resumes only once the policy holds the reference window for
     # the paused instant, and every tick after waits for the window of its own period
-    # (lockstep_reference_wait), so the policy commands TRACKING from the first frame (its command for the
-    # paused instant; frame 1 when that one was not seen, see above) and on every frame after, whatever the
-    # load: a late reference holds the loop instead of costing frames.
-    assert res["first_tracking_frame"] in (0, 1), (res["first_tracking_frame"], res["policy_states"],
-                                                   res["untracked_frames"][:5], res["commands_lost"])  # fmt: skip
+    # (lockstep_reference_wait), and the policy's first tick waits for the first window
+    # (lockstep_first_window_wait), so the policy commands TRACKING from the first frame (its command for
+    # the paused instant; before the first-window hold it was sometimes STANDBY, and the run started a
+    # period late) and on every frame after, whatever the load: a late reference holds the loop instead of
+    # costing frames.
+    assert res["first_tracking_frame"] == 0, (res["first_tracking_frame"], res["policy_states"],
+                                              res["untracked_frames"][:5], res["commands_lost"])  # fmt: skip
     assert res["tracking_fraction"] >= 0.99, (res["tracking_fraction"], res["reference_lag_max_s"],
                                               res["untracked_frames"], res["commands"], res["commands_lost"])  # fmt: skip
     assert res["success"], f"{res['failure_reasons']} at {res['failure_time_s']} s"
