@@ -466,11 +466,11 @@ class PolicyNode(Node):
         res = self.ctl.tick(now)
         if res.command is not None:
             self.pub_cmd.publish(self._command_msg(res.command, now))
-        if self._prewarm_lead > 0 and self._prewarm_timer is None:
-            self._schedule_prewarm()
         if self._ref_wait > 0:  # lockstep: an instant without a command is ticked again when inputs arrive
             self._unticked = now if res.command is None else None
         compute = time.perf_counter() - t0
+        if self._prewarm_lead > 0 and self._prewarm_timer is None:
+            self._schedule_prewarm()  # after the command is out, and outside the measured compute time
         # statistics (node clock periods: wall, or sim time under use_sim_time)
         if self._last_tick is not None:
             dt = now - self._last_tick
