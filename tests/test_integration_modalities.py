@@ -78,8 +78,13 @@ def test_stack_tracks_the_builtin_clip(modality, clip, ros_graph, start_node, tm
     # the paused instant; before the first-window hold it was sometimes STANDBY, and the run started a
     # period late) and on every frame after, whatever the load: a late reference holds the loop instead of
     # costing frames.
-    assert res["first_tracking_frame"] == 0, (res["first_tracking_frame"], res["policy_states"],
-                                              res["untracked_frames"][:5], res["commands_lost"])  # fmt: skip
+    # The monitor can still miss that one command: the policy sends it as soon as the sim's reader has
+    # matched, and a monitor reader matched later never gets it (volatile) — frame 0 is then "none" (seen
+    # once in CI). A STANDBY command at frame 0 is the failure this checks: the run started a period late.
+    frame0 = dict(res["untracked_frames"]).get(0)  # None: frame 0 was TRACKING
+    why = (res["first_tracking_frame"], res["policy_states"], res["untracked_frames"][:5], res["commands_lost"])
+    assert frame0 in (None, "none"), why
+    assert res["first_tracking_frame"] == (0 if frame0 is None else 1), why
     assert res["tracking_fraction"] >= 0.99, (res["tracking_fraction"], res["reference_lag_max_s"],
                                               res["untracked_frames"], res["commands"], res["commands_lost"])  # fmt: skip
     assert res["success"], f"{res['failure_reasons']} at {res['failure_time_s']} s"
