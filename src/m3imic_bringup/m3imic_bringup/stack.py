@@ -223,9 +223,11 @@ class Monitor:
         n.create_subscription(JointState, "/joint_states", lambda m: self._part(m, "joints"), be)
         ref_type = {"robot": RobotReference, "human": HumanPoseReference, "ee": EndEffectorReference}[modality]
         # commands and references are scored per period too (tracking fraction, first tracking frame, the
-        # reference start): the same backlog. With 100 a monitor slower than the lockstep loop (it parses
-        # every body pose) lost the oldest commands of a run — a tracking fraction of 0.75-0.92 in ~1 of 7
-        # loaded runs whose physics was bit-identical
+        # reference start): the same backlog. A monitor slower than the lockstep loop (it parses every body
+        # pose) queues them; a keep-last queue of 100 drops the oldest of a longer backlog (with the late
+        # match at the start and the scoring before the last commands were drained — see start and
+        # run_to_end — that made a tracking fraction of 0.57-0.92 in ~1 of 5 loaded runs whose physics was
+        # bit-identical)
         deep = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         n.create_subscription(ref_type, REFERENCE_TOPICS[modality], self._on_reference, deep)
         n.create_subscription(PolicyStatus, "/policy/status", self._on_policy, 10)

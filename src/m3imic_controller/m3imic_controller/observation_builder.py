@@ -86,7 +86,7 @@ class ObservationBuilder:
     them eagerly. ``numpy_proprioception`` (the default) computes the
     per-tick proprioception with m3imic_core's NumPy twin
     (``observations.proprioception_numpy``: the same terms, equal to float32
-    rounding, a tenth of the cost at batch one); windows, computed once per
+    rounding; 0.26 against 0.60 ms p50 per 50 Hz tick here, bench/bench_tick_stages.py); windows, computed once per
     reference, always come from the torch functions.
     """
 

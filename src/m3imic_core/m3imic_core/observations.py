@@ -99,9 +99,10 @@ def proprioception_numpy(
     """:func:`proprioception` for one robot, in NumPy, written into ``out`` (96,) (e.g. float32).
 
     The deployed policy's per-tick call. At batch one torch's per-operation dispatch is the cost, not
-    the arithmetic: the ~15 tiny operations of ``proprioception`` took 0.5 ms per 20 ms tick on the
-    project's machine, more than the actor network; these NumPy twins (the same rotation formulas of
-    :mod:`m3imic_core.rotations`, in float64, rounded once into ``out``) take a tenth of that. Terms
+    the arithmetic: the ~15 tiny operations of ``proprioception`` took 0.60 ms p50 per 20 ms tick on
+    the project's machine (traced), more than the actor network; these NumPy twins (the same rotation
+    formulas of :mod:`m3imic_core.rotations`, in float64, rounded once into ``out``) take 0.26 ms there
+    (0.04 ms called back to back). Terms
     and order come from ``layout.PROPRIOCEPTION_TERMS``; a test checks agreement with
     :func:`proprioception` to float32 rounding.
     """
