@@ -440,8 +440,12 @@ class PolicyNode(Node):
         hold is bounded once (``lockstep_first_window_wait``); after that, no reference means STANDBY as before."""
         if self.ctl.waits_for_reference(now, self.period):
             return True
-        return (self._first_window_pending and self.ctl.sm.enabled and self.ctl.sm.state is not State.DAMPING
-                and self.ctl.robot_state() is not None and self.ctl.refs.get(self.ctl.modality) is None)  # fmt: skip
+        return (self._awaits_first_window() and self.ctl.sm.enabled and self.ctl.sm.state is not State.DAMPING
+                and self.ctl.robot_state() is not None)  # fmt: skip
+
+    def _awaits_first_window(self) -> bool:
+        """The first-window hold is still possible: not yet run out, and no window of the active modality."""
+        return self._first_window_pending and self.ctl.refs.get(self.ctl.modality) is None
 
     def _run_held_tick(self) -> None:
         self._held_since = None
@@ -454,8 +458,8 @@ class PolicyNode(Node):
         the controller's staleness rule takes the policy to STANDBY."""
         if self._held_since is None:
             return
-        first = self._first_window_pending and self.ctl.refs.get(self.ctl.modality) is None
-        if time.monotonic() - self._held_since > (self._first_window_wait if first else self._ref_wait):
+        bound = self._first_window_wait if self._awaits_first_window() else self._ref_wait
+        if time.monotonic() - self._held_since > bound:
             self.held_timeouts += 1
             self._first_window_pending = False  # bounded once: a lockstep run without references still runs
             self._run_held_tick()
