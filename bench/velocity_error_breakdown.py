@@ -12,6 +12,11 @@ velocities (what is left once step-to-step jitter is averaged out); the error ov
 reset (the reference-state initialisation sets the robot's velocity to the reference's); and the
 angle between the robot's and the reference's horizontal velocity where both move (heading drift:
 body targets are re-anchored to the robot's yaw, world-frame velocities are not).
+
+Then the gait, robot beside reference over the same steps: the swing amplitude (standard deviation
+over time) of the hip-pitch and knee joints, the foot clearance (95th percentile of the ankle
+height) and the stance-foot slip (horizontal speed of the lower ankle). A robot that walks slower
+than its reference either takes shorter steps (amplitude, clearance) or slides (slip).
 """
 
 from __future__ import annotations
@@ -20,11 +25,17 @@ import argparse
 
 import torch
 
-from m3imic_core import artifact
+from m3imic_core import artifact, robot
 from m3imic_core import tracking_metrics as tm
 from m3imic_train.env import EnvConfig, M3imicEnv
 from m3imic_train.evaluate import OBS_GROUP
 from m3imic_train.motion_library import MotionLibrary
+
+
+#: hip pitch and knee of both legs: the joints whose swing sets the step length
+LEG_JOINTS = [robot.JOINT_NAMES.index(f"{side}_{j}_joint") for side in ("left", "right") for j in ("hip_pitch", "knee")]
+#: the ankles among the tracked bodies
+FEET = [robot.TRACKED_BODIES.index(f"{side}_ankle_roll_link") for side in ("left", "right")]
 
 
 def moving_average(x: torch.Tensor, k: int) -> torch.Tensor:
@@ -47,7 +58,7 @@ def main() -> int:
     cfg = EnvConfig().evaluation()
     cfg.num_envs, cfg.seed = a.num_envs, 1
     env = M3imicEnv(cfg, lib)
-    v, r, alive = [], [], []
+    v, r, alive, gait = [], [], [], []
     active = torch.ones(a.num_envs, dtype=torch.bool)
     try:
         obs = env.get_observations()
@@ -57,6 +68,8 @@ def main() -> int:
                 s = env.last_tracking_state
                 v.append(s.body_lin_vel[:, tm.ANCHOR].clone())
                 r.append(s.ref_body_lin_vel[:, tm.ANCHOR].clone())
+                gait.append((s.joint_pos[:, LEG_JOINTS], s.ref_joint_pos[:, LEG_JOINTS],
+                             s.body_pos[:, FEET], s.ref_body_pos[:, FEET]))  # fmt: skip
                 alive.append(active.clone())
                 active &= ~dones
     finally:
@@ -83,7 +96,35 @@ def main() -> int:
     ang = torch.atan2(vh[..., 0] * rh[..., 1] - vh[..., 1] * rh[..., 0], (vh * rh).sum(-1)).abs()
     print(f"heading of the horizontal velocity, robot vs reference, where both > 0.3 m/s: "
           f"median {float(ang[moving].median()):.2f} rad, mean {float(ang[moving].mean()):.2f} rad")  # fmt: skip
+    print_gait([torch.stack(x) for x in zip(*gait)], M)
     return 0
+
+
+def stance_slip(feet: torch.Tensor) -> torch.Tensor:
+    """(T-2, N) horizontal speed (m/s) of the lower of the two ankles, central differences."""
+    v = (feet[2:, ..., :2] - feet[:-2, ..., :2]).norm(dim=-1) / (2 * robot.CONTROL_DT)  # (T-2, N, 2)
+    lower = feet[1:-1, ..., 2].argmin(-1, keepdim=True)
+    return v.gather(-1, lower)[..., 0]
+
+
+def print_gait(x: list[torch.Tensor], alive: torch.Tensor) -> None:
+    q, q_ref, feet, feet_ref = x
+    # amplitude per episode over its tracked steps, then averaged over episodes
+    n = alive.sum(0).clamp(min=1)[:, None]
+    def amplitude(a: torch.Tensor) -> torch.Tensor:  # noqa: E306
+        m = alive[..., None]
+        mu = (a * m).sum(0) / n
+        return (((a - mu) ** 2 * m).sum(0) / n).sqrt().mean(0)  # (J,)
+    amp, amp_ref = amplitude(q), amplitude(q_ref)
+    print("gait                                   robot / reference")
+    for j, name in enumerate(robot.JOINT_NAMES[i] for i in LEG_JOINTS):
+        print(f"  swing amplitude {name:22s}{amp[j]:.3f} / {amp_ref[j]:.3f} rad (std over time)")
+    z, z_ref = feet[..., 2][alive], feet_ref[..., 2][alive]
+    print(f"  foot clearance (ankle z, p95)        {torch.quantile(z, 0.95):.3f} / {torch.quantile(z_ref, 0.95):.3f} m")
+    inner = alive[1:-1] & alive[2:] & alive[:-2]
+    slip, slip_ref = stance_slip(feet)[inner], stance_slip(feet_ref)[inner]
+    print(f"  stance-foot slip, median / mean      {slip.median():.3f} / {slip.mean():.3f}  "
+          f"(reference {slip_ref.median():.3f} / {slip_ref.mean():.3f}) m/s")
 
 
 if __name__ == "__main__":

@@ -65,6 +65,10 @@ class EnvConfig:
     reward_weights: dict[str, float] = field(
         default_factory=lambda: {k: w for k, (_, w, _) in terms.REWARD_TERMS.items()}
     )
+    #: kernel widths of the exp(-err/σ²) terms (m, rad, m/s, rad/s); the method's by default
+    reward_sigmas: dict[str, float] = field(
+        default_factory=lambda: {k: sg for k, (_, _, sg) in terms.REWARD_TERMS.items() if sg > 0.0}
+    )
 
     def evaluation(self) -> "EnvConfig":
         """The same task with curriculum, randomisation, noise and pushes off."""
@@ -264,7 +268,7 @@ class M3imicEnv:
 
         rb, ref = self._robot(), self._reference()
         s = self._tracking_state(rb, ref)
-        reward, parts = terms.compute_rewards(s, self.cfg.reward_weights, self.dt)
+        reward, parts = terms.compute_rewards(s, self.cfg.reward_weights, self.dt, self.cfg.reward_sigmas)
         fails = terms.terminations(s, self.cfg.terminations)
         failed = torch.zeros(self.num_envs, dtype=torch.bool)
         for v in fails.values():

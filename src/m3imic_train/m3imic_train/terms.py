@@ -133,16 +133,22 @@ REWARD_TERMS: dict[str, tuple] = {
 
 
 def compute_rewards(
-    s: TrackingState, weights: dict[str, float], dt: float
+    s: TrackingState, weights: dict[str, float], dt: float, sigmas: dict[str, float] | None = None
 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-    """Total reward (scaled by the step dt, as in IsaacLab/mjlab) and each weighted term."""
+    """Total reward (scaled by the step dt, as in IsaacLab/mjlab) and each weighted term.
+
+    ``weights`` / ``sigmas`` override the table's values by term name (missing names keep them)."""
+    sigmas = sigmas or {}
+    unknown = sorted(set(weights) - set(REWARD_TERMS)) + sorted(set(sigmas) - set(REWARD_TERMS))
+    if unknown:
+        raise KeyError(f"unknown reward term(s) {unknown}; terms are {sorted(REWARD_TERMS)}")
     total = torch.zeros(s.joint_pos.shape[0], device=s.joint_pos.device)
     parts = {}
-    for name, (fn, default_w, sigma) in REWARD_TERMS.items():
+    for name, (fn, default_w, default_sigma) in REWARD_TERMS.items():
         w = weights.get(name, default_w)
         if w == 0.0:
             continue
-        r = w * fn(s, sigma) * dt
+        r = w * fn(s, sigmas.get(name, default_sigma)) * dt
         parts[name] = r
         total = total + r
     return total, parts

@@ -110,6 +110,20 @@ def test_rewards_on_hand_built_errors():
     torch.testing.assert_close(parts["anchor_position"], 0.5 * torch.exp(torch.tensor([-1.0])))
 
 
+def test_reward_sigmas_override_the_table():
+    s = _perfect_state(1)
+    s.body_lin_vel = s.body_lin_vel.clone()
+    s.body_lin_vel[:, 0] += torch.tensor([0.5, 0.0, 0.0])  # the anchor 0.5 m/s slow
+    _, parts = terms.compute_rewards(s, {}, dt=1.0)
+    torch.testing.assert_close(parts["anchor_lin_vel"], 0.5 * torch.exp(torch.tensor([-0.25])))  # σ 1.0
+    _, parts = terms.compute_rewards(s, {"anchor_lin_vel": 1.0}, dt=1.0, sigmas={"anchor_lin_vel": 0.5})
+    torch.testing.assert_close(parts["anchor_lin_vel"], torch.exp(torch.tensor([-1.0])))
+    with pytest.raises(KeyError, match="anchor_lin_velocity"):
+        terms.compute_rewards(s, {}, dt=1.0, sigmas={"anchor_lin_velocity": 0.5})
+    cfg = EnvConfig()
+    assert cfg.reward_sigmas["anchor_lin_vel"] == 1.0 and "action_rate" not in cfg.reward_sigmas
+
+
 def test_terminations():
     s = _perfect_state(2)
     assert not any(v.any() for v in terms.terminations(s, terms.TerminationConfig()).values())
