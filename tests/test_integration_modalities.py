@@ -8,21 +8,17 @@ it with the shipped policy (``m3imic_core/policies/default.pt``) and scores
 the run from the sim's ground truth with ``m3imic_core.tracking_metrics``,
 the training evaluation's definitions.
 
-Thresholds fit the SHIPPED policy, a training snapshot that is not yet robust
-free-standing (iteration 3762 of loco_v3 tracks this walk for 4 s from rest in
-``docs/parity.md``, yet falls at 2.08 s in ``make demo`` when its first
-period is a standby one; iteration 825, for which the numbers below were
-measured, fell after ~1.4 s), so these tests hold the pelvis on the sim's gantry
-(``hold_base``) and check that the graph runs end to end without a fall, a
-non-finite command or a missing frame, that the policy tracks from the
-first command after the start gate on every frame, and that the
-root-relative body error stays below a bound the snapshot meets (measured
-62.7 / 63.0 / 61.8 mm for robot / human / ee with the base held, the same
-to the last digit run after run; 61.9 / 62.2 / 61.3 mm — as before
-2026-12-13 — in a run whose first period is the sim's damped idle advance
-instead of the policy's command; bound 90 mm). A better policy should allow: ``hold_base=False``, success over
-the 2 s and E_mpkpe < 60 mm (the paper's policies track at 30-50 mm) — tighten
-``MAX_MPKPE_MM`` and drop ``hold_base`` when the shipped artifact gets there.
+The robot stands free (no gantry): the test fails if it falls within the 2 s,
+if a command is non-finite or a frame is missing, if the policy does not track
+from the first command after the start gate on every frame, or if the
+root-relative body error exceeds a bound. With the shipped policy (iteration
+3762 of loco_v3) the free-standing runs measured 51.9 / 51.1 / 50.7 mm
+(robot / human / ee), the same to the last digit in three repeats beside a
+training run; the bound, 65 mm, leaves room for a busier machine, where a late
+reference window can change a tick (``docs/parity.md``: up to 12 % apart from
+the training env under load). Until 2026-12-13 these tests held the pelvis on
+the sim's gantry (``hold_base``) because the shipped snapshot could not balance
+(iteration 825 fell after ~1.4 s); the fault test still does, for its 60 s.
 """
 
 from __future__ import annotations
@@ -37,8 +33,8 @@ from m3imic_bringup.clips import ReferenceClip  # noqa: E402
 from m3imic_bringup.stack import StackConfig, StackRun  # noqa: E402
 
 SECONDS = 2.0
-HOLD_BASE = True  # the shipped snapshot cannot balance yet (see the module docstring)
-MAX_MPKPE_MM = {"robot": 90.0, "human": 90.0, "ee": 90.0}
+HOLD_BASE = False  # free-standing: the robot must balance and walk, not hang on the gantry
+MAX_MPKPE_MM = {"robot": 65.0, "human": 65.0, "ee": 65.0}
 
 
 @pytest.fixture(scope="module")
