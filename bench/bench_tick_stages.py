@@ -2,8 +2,8 @@
 """Where a policy tick's time goes: the ROS-free controller tick, stage by stage, at the node's 50 Hz.
 
     source scripts/env.sh
-    python bench/bench_tick_stages.py                 # 20 s per variant
-    python bench/bench_tick_stages.py --seconds 60 --lead 0.002
+    python bench/bench_tick_stages.py                 # 20 s per variant, both network backends
+    python bench/bench_tick_stages.py --seconds 60 --lead 0.002 --backends numpy
 
 Drives ``m3imic_controller.controller.PolicyController`` (what policy_node runs in its tick, minus
 the message and the publish) with a moving robot state and a new robot reference every period,
@@ -16,13 +16,14 @@ tick only. Variants, side by side in one run:
 * ``tight``: the same tick called back to back (no sleep): the warm-cache floor.
 
 The gap between ``plain`` and ``tight`` is what the caches and the sleeping core cost; ``prewarm``
-shows how much of it a warm-up recovers. The policy is a random-weights artifact of the real sizes.
+shows how much of it a warm-up recovers. Each variant runs with the network in NumPy
+(``m3imic_core.numpy_policy``, the node's default) and in TorchScript (``inference_backend`` torch).
+The policy is the shipped artifact (``--policy`` for another).
 """
 
 from __future__ import annotations
 
 import argparse
-import tempfile
 import time
 from pathlib import Path
 
@@ -30,8 +31,8 @@ import numpy as np
 
 from m3imic_controller import testing
 from m3imic_controller.controller import ControllerConfig, PolicyController
-from m3imic_controller.policy_runner import PolicyRunner
-from m3imic_core import robot
+from m3imic_controller.policy_runner import BACKENDS, PolicyRunner
+from m3imic_core import artifact, robot
 
 PERIOD = 0.02
 NAMES = list(robot.JOINT_NAMES)
@@ -57,8 +58,10 @@ class StageClock:
         setattr(obj, name, timed)
 
 
-def run(artifact: Path, variant: str, seconds: float, lead: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    runner = PolicyRunner.load(artifact)
+def run(artifact: Path, variant: str, seconds: float, lead: float, backend: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    runner = PolicyRunner.load(artifact, backend=backend)
+    if runner.backend != backend:
+        raise SystemExit(f"{artifact}: cannot run in {backend}: {runner.backend_note}")
     ctl = PolicyController(runner, ControllerConfig(ramp_duration=0.2, auto_enable=True), modality="robot")
     clock = StageClock()
     for obj, name, label in ((ctl, "_inputs", "state machine inputs (safety)"), (ctl.obs, "proprioception", "proprioception"),
@@ -95,15 +98,16 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="ticks measured per variant, in s of 50 Hz")
     ap.add_argument("--lead", type=float, default=0.003, help="prewarm lead [s]")
+    ap.add_argument("--policy", type=Path, default=artifact.default_artifact_path(), help="artifact (default: the shipped one)")
+    ap.add_argument("--backends", nargs="+", default=["numpy", "torch"], choices=BACKENDS)
     a = ap.parse_args()
-    with tempfile.TemporaryDirectory() as d:
-        art = Path(d) / "random_policy.pt"
-        testing.make_test_artifact(art)
-        print(f"controller tick stages, ms (p50 / p99), {a.seconds:.0f} s per variant, prewarm lead {a.lead * 1e3:.1f} ms")
-        for variant in ("plain", "prewarm", "tight"):
-            ticks, stages = run(art, variant, a.seconds, a.lead)
-            ms = lambda x: f"{np.percentile(x, 50) * 1e3:6.3f} / {np.percentile(x, 99) * 1e3:6.3f}"  # noqa: E731
-            print(f"\n{variant:<8} whole tick {ms(ticks)}")
+    print(f"controller tick stages, ms (p50 / p99), {a.seconds:.0f} s per variant, prewarm lead {a.lead * 1e3:.1f} ms, "
+          f"policy {a.policy}")  # fmt: skip
+    ms = lambda x: f"{np.percentile(x, 50) * 1e3:6.3f} / {np.percentile(x, 99) * 1e3:6.3f}"  # noqa: E731
+    for variant in ("plain", "prewarm", "tight"):
+        for backend in a.backends:
+            ticks, stages = run(a.policy, variant, a.seconds, a.lead, backend)
+            print(f"\n{variant:<8} {backend:<6} whole tick {ms(ticks)}")
             for label, x in stages.items():
                 print(f"  {label:<30} {ms(x)}   ({len(x)} calls)")
     return 0

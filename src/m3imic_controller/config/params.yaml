@@ -25,6 +25,7 @@ policy_node:
     status_rate: 10.0                # Hz, /policy/status (wall clock)
     diagnostics_rate: 1.0            # Hz, /diagnostics (wall clock)
     stats_window: 500                # ticks in the status statistics
+    inference_backend: numpy         # numpy: the network in NumPy (checked against TorchScript at load); torch: TorchScript
     torch_threads: 1
     realtime_priority: 0             # SCHED_FIFO priority (1-99) of the control thread; 0 = off
     encode_on_arrival: false         # true: encode reference windows in their callback, not in the tick

@@ -38,7 +38,7 @@ from m3imic_msgs.srv import SetModality
 
 from m3imic_controller import reference_inputs as ri
 from m3imic_controller.controller import ControllerConfig, PolicyController
-from m3imic_controller.policy_runner import PolicyRunner, resolve_policy_path
+from m3imic_controller.policy_runner import BACKENDS, PolicyRunner, resolve_policy_path
 from m3imic_controller.safety import SafetyLimits
 from m3imic_controller.state_machine import State
 
@@ -100,6 +100,10 @@ PARAMETERS = {
     "status_rate": (10.0, _float("/policy/status rate [Hz]", 0.1, 100.0)),
     "diagnostics_rate": (1.0, _float("/diagnostics rate [Hz]", 0.1, 10.0)),
     "stats_window": (500, _int("ticks over which status statistics are computed", 10, 100000)),
+    "inference_backend": ("numpy", ParameterDescriptor(
+        description="run the network in NumPy (m3imic_core.numpy_policy; checked against the artifact's "
+                    "TorchScript at load, about half the time per tick; falls back to TorchScript for an artifact "
+                    "it cannot run, with a warning) or 'torch' (TorchScript always)", read_only=True)),
     "torch_threads": (1, _int("torch intra-op threads (1: steadiest latency at batch 1)", 1, 64)),
     "realtime_priority": (0, ParameterDescriptor(
         description="SCHED_FIFO priority of the executor thread (1-99; 0 = normal scheduling), as deployed "
@@ -179,7 +183,11 @@ class PolicyNode(Node):
         if p["realtime_priority"] > 0:
             self._set_realtime(p["realtime_priority"])
         path = resolve_policy_path(p["policy"])  # raises ArtifactError with how-to when no default exists
-        self.runner = PolicyRunner.load(path, num_threads=p["torch_threads"])
+        if p["inference_backend"] not in BACKENDS:
+            raise ValueError(f"parameter inference_backend={p['inference_backend']!r}: one of {', '.join(BACKENDS)}")
+        self.runner = PolicyRunner.load(path, num_threads=p["torch_threads"], backend=p["inference_backend"])
+        if p["inference_backend"] == "numpy" and self.runner.backend != "numpy":
+            self.get_logger().warning(f"inference_backend numpy: {self.runner.backend_note}")
         cfg = ControllerConfig(
             ramp_duration=p["ramp_duration"],
             blend_duration=p["blend_duration"],
@@ -276,7 +284,8 @@ class PolicyNode(Node):
             self._ref_worker.start()
         self.get_logger().info(
             f"policy {path} ({self.runner.metadata.get('provenance', {})}), modality {self.ctl.modality}, "
-            f"{1.0 / self.period:.0f} Hz on the {'sim' if self.get_parameter('use_sim_time').value else 'wall'} clock; "
+            f"{1.0 / self.period:.0f} Hz on the {'sim' if self.get_parameter('use_sim_time').value else 'wall'} clock, "
+            f"network in {self.runner.backend}; "
             f"state {self.ctl.sm.state.value}"
         )
 
@@ -586,7 +595,8 @@ class PolicyNode(Node):
             "compute_time_p99": f"{s.compute_time_p99:.6f}", "compute_time_max": f"{s.compute_time_max:.6f}",
             "dropped_references": str(s.dropped_references), "invalid_inputs": str(s.invalid_inputs),
             "drop_reasons": ", ".join(f"{k}={v}" for k, v in sorted(self.ctl.drop_reasons.items())) or "none",
-            "policy": self.runner.source, "last_problem": self.ctl.last_problem or "none",
+            "policy": self.runner.source, "inference_backend": self.runner.backend,
+            "last_problem": self.ctl.last_problem or "none",
             "prewarms": str(self.prewarms), "prewarm_rephases": str(self.prewarm_rephases),
         }  # fmt: skip
         d.values = [KeyValue(key=k, value=v) for k, v in kv.items()]

@@ -7,7 +7,11 @@ with a message naming every field that differs from this robot), runs
 per reference window and ``act(latent, proprio)`` per tick: the same
 numbers, checked at load — and composes the low-level command:
 ``q* = default + scale * clip(action, +/- clip)`` clamped to the soft joint
-limits, ``kp``/``kd`` from the artifact's metadata. Nothing that is not
+limits, ``kp``/``kd`` from the artifact's metadata. The network runs in
+NumPy (:class:`m3imic_core.numpy_policy.NumpyPolicy`, about half the time of
+a TorchScript call at batch 1) when the artifact is a ``DeployedPolicy`` and
+the twin gives its numbers on random inputs at load; otherwise, or with
+``backend="torch"``, in TorchScript (``backend_note`` says why). Nothing that is not
 finite ever leaves here: a non-finite policy output raises
 :class:`PolicyOutputError` (the controller then holds its previous action),
 and every command is checked with :func:`m3imic_core.pd.validate_command`.
@@ -21,9 +25,18 @@ import numpy as np
 import torch
 
 from m3imic_core import artifact, layout, robot
+from m3imic_core.numpy_policy import LayoutError, NumpyPolicy
 from m3imic_core.pd import MAX_KD, MAX_KP, JointCommand, validate_command
 
 MODALITY_INDEX = {m: i for i, m in enumerate(layout.MODALITIES)}
+BACKENDS = ("numpy", "torch")
+#: the NumPy twin must give TorchScript's actions within this (float32 rounding: measured < 1e-6)
+TWIN_TOLERANCE = 1e-4
+
+
+def _np(x) -> np.ndarray:
+    """A torch tensor's array (shared memory, no copy), or ``x``."""
+    return x.numpy() if isinstance(x, torch.Tensor) else x
 
 
 def _frozen(values) -> np.ndarray:
@@ -54,8 +67,12 @@ def resolve_policy_path(policy: str) -> Path:
 class PolicyRunner:
     """A validated policy artifact plus the robot facts from its metadata."""
 
-    def __init__(self, module, metadata: dict, source: str = "policy", use_act: bool = True):
+    def __init__(self, module, metadata: dict, source: str = "policy", use_act: bool = True,
+                 twin: NumpyPolicy | None = None, backend_note: str = ""):
         self.module = module
+        self.twin = twin  # the NumPy twin the network runs in, checked by load(); None: TorchScript
+        self.backend = "numpy" if twin is not None else "torch"
+        self.backend_note = backend_note
         self.metadata = metadata
         self.source = source
         # encode-once + act-per-tick when the artifact declares act (and the module has it); else forward
@@ -76,8 +93,13 @@ class PolicyRunner:
         validate_command(JointCommand(self.default, self._zero, self._zero, self.kp, self.kd))
 
     @classmethod
-    def load(cls, path: str | Path, num_threads: int = 1, freeze: bool = True, use_act: bool = True) -> "PolicyRunner":
+    def load(cls, path: str | Path, num_threads: int = 1, freeze: bool = True, use_act: bool = True,
+             backend: str = "numpy") -> "PolicyRunner":
         """Load and validate ``path`` (raises ``ArtifactError`` naming what differs).
+
+        ``backend`` "numpy" runs the network in the NumPy twin when the artifact's layout allows it
+        and the twin gives its numbers (:meth:`check_twin`), else in TorchScript; "torch" always in
+        TorchScript.
 
         ``freeze`` inlines the weights into the graph (``torch.jit.freeze``):
         same arithmetic, less interpreter work per call; ``encode`` / ``act``
@@ -87,9 +109,17 @@ class PolicyRunner:
         """
         if num_threads > 0:
             torch.set_num_threads(num_threads)  # one thread: lowest, steadiest latency at batch 1
+        if backend not in BACKENDS:
+            raise ValueError(f"backend {backend!r}: one of {', '.join(BACKENDS)}")
         module, meta = artifact.load_artifact(path)
         for p in module.parameters():
             p.requires_grad_(False)  # no autograd bookkeeping at run time
+        twin, note = None, "backend torch requested"
+        if backend == "numpy":
+            try:  # from the unfrozen module: freezing inlines the weights and leaves no state_dict
+                twin, note = NumpyPolicy.from_module(module), ""
+            except LayoutError as e:
+                note = f"not a DeployedPolicy layout ({e}); running TorchScript"
         if freeze:
             keep = [m for m in artifact.module_methods(module) if m != "forward"]
             try:
@@ -98,7 +128,31 @@ class PolicyRunner:
                 pass
         runner = cls(module, meta, str(path), use_act=use_act)
         runner.check_io()
+        if twin is not None:
+            diff = runner.check_twin(twin)
+            if diff > TWIN_TOLERANCE:
+                note = f"the NumPy twin differs from TorchScript by {diff:.2g} (> {TWIN_TOLERANCE}); running TorchScript"
+            else:
+                runner.twin, runner.backend = twin, "numpy"
+        runner.backend_note = note
         return runner
+
+    def check_twin(self, twin: NumpyPolicy, trials: int = 4) -> float:
+        """Largest |action| difference between ``twin`` and the TorchScript module, over random windows and
+        proprioceptions of every modality (both paths: forward, and act on encode)."""
+        gen = torch.Generator().manual_seed(1)
+        worst = 0.0
+        for m, i in MODALITY_INDEX.items():
+            for _ in range(trials):
+                w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
+                p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
+                with torch.no_grad():
+                    expected = self.module(w, p, i).numpy()
+                got = twin.act(twin.encode(w.numpy(), i), p.numpy())
+                if got.shape != expected.shape:
+                    return float("inf")
+                worst = max(worst, float(np.abs(got - expected).max()))
+        return worst
 
     def check_io(self) -> None:
         """One dry run per modality: the module must map the real sizes to 29 actions, and with ``act``
@@ -137,23 +191,29 @@ class PolicyRunner:
     # ---------------------------------------------------------------- run
     def infer(self, window: torch.Tensor, proprio: torch.Tensor, modality: str) -> np.ndarray:
         """Raw (unclipped) action (29,), float64, by ``forward``; raises :class:`PolicyOutputError`."""
+        if self.twin is not None:
+            return self._checked(self.twin.forward(_np(window), _np(proprio), MODALITY_INDEX[modality]))
         with torch.no_grad():
             a = self.module(window, proprio, MODALITY_INDEX[modality])
         return self._checked(a)
 
     def encode(self, window: torch.Tensor, modality: str) -> torch.Tensor:
         """The latent of a reference window (only with :attr:`use_act`); depends on nothing else."""
+        if self.twin is not None:
+            return self.twin.encode(_np(window), MODALITY_INDEX[modality])
         with torch.no_grad():
             return self.module.encode(window, MODALITY_INDEX[modality])
 
     def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> np.ndarray:
         """Raw action from a latent of :meth:`encode` — ``infer``'s numbers; raises :class:`PolicyOutputError`."""
+        if self.twin is not None:
+            return self._checked(self.twin.act(latent, _np(proprio)))
         with torch.no_grad():
             a = self.module.act(latent, proprio)
         return self._checked(a)
 
-    def _checked(self, a: torch.Tensor) -> np.ndarray:
-        a = a.detach().numpy().astype(np.float64).reshape(-1)
+    def _checked(self, a) -> np.ndarray:
+        a = (a.detach().numpy() if isinstance(a, torch.Tensor) else a).astype(np.float64).reshape(-1)
         if a.shape != (robot.NUM_JOINTS,):
             raise PolicyOutputError(f"policy returned {a.size} values, expected {robot.NUM_JOINTS}")
         if not np.all(np.isfinite(a)):

@@ -190,3 +190,47 @@ def test_the_training_export_loads_and_runs(tmp_path):
         with torch.no_grad():
             expected = export.scripted_policy(actor)(w, pr, layout.MODALITIES.index(m))
         np.testing.assert_allclose(a, expected.numpy().reshape(-1), rtol=1e-5, atol=1e-6)
+
+
+def _shipped_path():
+    path = artifact.default_artifact_path()
+    if not path.is_file():
+        pytest.skip(f"no shipped policy at {path}")
+    return path
+
+
+def test_shipped_policy_runs_in_the_numpy_twin_with_torchscripts_commands():
+    path = _shipped_path()
+    fast, ref = PolicyRunner.load(path), PolicyRunner.load(path, backend="torch")
+    assert (fast.backend, fast.backend_note) == ("numpy", "")
+    assert ref.backend == "torch" and ref.twin is None and "torch requested" in ref.backend_note
+    gen = torch.Generator().manual_seed(3)
+    for m in layout.MODALITIES:
+        for _ in range(5):
+            w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
+            p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
+            a_fast, a_ref = fast.act(fast.encode(w, m), p), ref.act(ref.encode(w, m), p)
+            assert isinstance(fast.encode(w, m), np.ndarray) and isinstance(ref.encode(w, m), torch.Tensor)
+            np.testing.assert_allclose(a_fast, a_ref, atol=1e-5)
+            np.testing.assert_allclose(fast.infer(w, p, m), ref.infer(w, p, m), atol=1e-5)
+            # what reaches the robot: the targets, within a few microradians
+            np.testing.assert_allclose(fast.action_command(a_fast).position, ref.action_command(a_ref).position, atol=1e-5)
+
+
+def test_twin_falls_back_to_torchscript_for_other_layouts_and_wrong_numbers(artifact_path, monkeypatch):
+    r = PolicyRunner.load(artifact_path)  # the test artifact is not a DeployedPolicy
+    assert r.backend == "torch" and "not a DeployedPolicy layout" in r.backend_note
+    with pytest.raises(ValueError, match="backend 'onnx': one of numpy, torch"):
+        PolicyRunner.load(artifact_path, backend="onnx")
+    path = _shipped_path()
+    real = policy_runner.NumpyPolicy.from_module
+
+    def off_by_a_bit(module):  # a twin whose arithmetic is not the module's (e.g. another activation)
+        twin = real(module)
+        twin.actor[-1][1][:] += 1e-3
+        return twin
+
+    monkeypatch.setattr(policy_runner.NumpyPolicy, "from_module", staticmethod(off_by_a_bit))
+    r = PolicyRunner.load(path)
+    assert r.backend == "torch" and r.twin is None
+    assert "differs from TorchScript by 0.001" in r.backend_note, r.backend_note

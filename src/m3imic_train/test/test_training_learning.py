@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
 from m3imic_core import artifact, layout
+from m3imic_core.numpy_policy import NumpyPolicy
 from m3imic_train import export, train
 from m3imic_train.algorithm import AutoencoderLossWeights, autoencoder_losses
 from m3imic_train.config import TrainConfig
@@ -86,6 +88,8 @@ def test_short_run_resume_and_export(tmp_path):
     # env steps as counted by the environment, not re-derived from the (changeable) env count
     assert meta["provenance"]["env_steps"] == second["infos"]["env"]["curriculum"]["env_steps"] == 2 * 4 * 6 + 3 * 6
     actor, _ = export.actor_from_checkpoint(ck2)
+    twin = NumpyPolicy.from_module(policy)
+    assert np.abs(twin.mean).max() > 0  # a trained normaliser (not the identity), so its arithmetic is checked
     lib = MotionLibrary.from_folder(ds, split="train")
     env = M3imicEnv(EnvConfig(num_envs=3, nthread=1).evaluation(), lib)
     obs = env.get_observations()
@@ -97,6 +101,10 @@ def test_short_run_resume_and_export(tmp_path):
         torch.testing.assert_close(got, expected, atol=1e-5, rtol=1e-5)
         # act() on encode()'s latent is the forward pass, bit for bit (the node encodes once per window)
         assert torch.equal(policy.act(policy.encode(window, i), obs["proprio"]), got)
+        # the NumPy twin the policy node runs (m3imic_core.numpy_policy) reads the same network out of it
+        for k in range(window.shape[0]):
+            a = twin.act(twin.encode(window[k].numpy(), i), obs["proprio"][k].numpy())
+            np.testing.assert_allclose(a[0], expected[k].detach().numpy(), atol=1e-5, rtol=1e-5)
     assert meta["interface"]["methods"] == ["forward", "encode", "act"]
     env.close()
 
