@@ -14,7 +14,7 @@ setup(
         ("share/" + package_name + "/launch", glob("launch/*.launch.py")),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
-    install_requires=["setuptools", "numpy", "torch"],
+    install_requires=["setuptools", "numpy", "torch", "threadpoolctl"],
     zip_safe=False,
     maintainer="M3imic developers",
     maintainer_email="dev@m3imic.dev",

@@ -104,7 +104,7 @@ PARAMETERS = {
         description="run the network in NumPy (m3imic_core.numpy_policy; checked against the artifact's "
                     "TorchScript at load, about half the time per tick; falls back to TorchScript for an artifact "
                     "it cannot run, with a warning) or 'torch' (TorchScript always)", read_only=True)),
-    "torch_threads": (1, _int("torch intra-op threads (1: steadiest latency at batch 1)", 1, 64)),
+    "torch_threads": (1, _int("threads of the network: torch intra-op and NumPy's BLAS (1: steadiest latency at batch 1)", 1, 64)),
     "realtime_priority": (0, ParameterDescriptor(
         description="SCHED_FIFO priority of the executor thread (1-99; 0 = normal scheduling), as deployed "
                     "controllers run; needs CAP_SYS_NICE / rtprio, else a warning",

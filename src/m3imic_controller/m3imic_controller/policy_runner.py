@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from threadpoolctl import threadpool_limits
 
 from m3imic_core import artifact, layout, robot
 from m3imic_core.numpy_policy import LayoutError, NumpyPolicy
@@ -109,6 +110,11 @@ class PolicyRunner:
         """
         if num_threads > 0:
             torch.set_num_threads(num_threads)  # one thread: lowest, steadiest latency at batch 1
+            # and as many for NumPy's BLAS, which runs the twin: OpenBLAS splits a matrix-vector product
+            # as large as the human encoder's first layer (512 x 1260) over its worker threads, and a
+            # worker at normal priority, starved by other processes, stalls a real-time tick (measured:
+            # 250 missed ticks in 5 min for human only, against 0-2 for the smaller encoders)
+            threadpool_limits(limits=num_threads, user_api="blas")
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r}: one of {', '.join(BACKENDS)}")
         module, meta = artifact.load_artifact(path)

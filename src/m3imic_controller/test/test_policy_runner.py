@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 import torch
+from threadpoolctl import threadpool_info
 
 from m3imic_core import artifact, layout, robot
 from m3imic_core.pd import validate_command
@@ -203,6 +204,9 @@ def test_shipped_policy_runs_in_the_numpy_twin_with_torchscripts_commands():
     path = _shipped_path()
     fast, ref = PolicyRunner.load(path), PolicyRunner.load(path, backend="torch")
     assert (fast.backend, fast.backend_note) == ("numpy", "")
+    # one BLAS thread, like torch's one intra-op thread (num_threads=1, the node's torch_threads default)
+    assert all(p["num_threads"] == 1 for p in threadpool_info() if p["user_api"] == "blas"), threadpool_info()
+    assert torch.get_num_threads() == 1
     assert ref.backend == "torch" and ref.twin is None and "torch requested" in ref.backend_note
     gen = torch.Generator().manual_seed(3)
     for m in layout.MODALITIES:
