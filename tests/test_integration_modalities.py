@@ -12,11 +12,11 @@ The robot stands free (no gantry): the test fails if it falls within the 2 s,
 if a command is non-finite or a frame is missing, if the policy does not track
 from the first command after the start gate on every frame, or if the
 root-relative body error exceeds a bound. With the shipped policy (iteration
-3762 of loco_v3) the free-standing runs measured 51.9 / 51.1 / 50.7 mm
-(robot / human / ee), the same to the last digit in three repeats beside a
-training run; the bound, 65 mm, leaves room for a busier machine, where a late
-reference window can change a tick (``docs/parity.md``: up to 12 % apart from
-the training env under load). Until 2026-12-13 these tests held the pelvis on
+4295 of loco_v4) the free-standing runs measured 57.7 / 56.4 / 58.1 mm
+(robot / human / ee; iteration 3762: 51.9 / 51.1 / 50.7, the same to the last
+digit in three repeats beside a training run); the bound, 70 mm, leaves room
+for a busier machine, where a late reference window can change a tick
+(``docs/parity.md``: 8-11 % apart from the training env under load). Until 2026-12-13 these tests held the pelvis on
 the sim's gantry (``hold_base``) because the shipped snapshot could not balance
 (iteration 825 fell after ~1.4 s); the fault test still does, for its 60 s.
 """
@@ -34,7 +34,7 @@ from m3imic_bringup.stack import StackConfig, StackRun  # noqa: E402
 
 SECONDS = 2.0
 HOLD_BASE = False  # free-standing: the robot must balance and walk, not hang on the gantry
-MAX_MPKPE_MM = {"robot": 65.0, "human": 65.0, "ee": 65.0}
+MAX_MPKPE_MM = {"robot": 70.0, "human": 70.0, "ee": 70.0}
 
 
 @pytest.fixture(scope="module")

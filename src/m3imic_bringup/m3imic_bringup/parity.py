@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from m3imic_core import artifact, layout
 from m3imic_core import tracking_metrics as tm
@@ -127,7 +128,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tolerance", type=float, default=0.10, help="relative E_mpkpe tolerance")
     ap.add_argument("--out", type=Path, default=Path("outputs/parity/parity.md"))
     ap.add_argument("--workdir", type=Path, default=Path("outputs/parity"))
+    ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
+                    help="(b) only: extra policy_node parameter, e.g. --param inference_backend:=torch (repeatable)")
     a = ap.parse_args(argv)
+    policy_params = {}
+    for kv in a.param:
+        name, sep, value = kv.partition(":=")
+        if not sep or not name:
+            ap.error(f"--param expects NAME:=VALUE, got {kv!r}")
+        policy_params[name] = yaml.safe_load(value)
     from .demo import policy_description, run_one
 
     desc, prov = policy_description(a.policy)
@@ -139,7 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         for mod in mods:
             cfg = StackConfig(modality=mod, clip=str(clip.path), seconds=a.seconds, clock_mode="lockstep",
-                              hold_base=a.hold_base, policy=a.policy, workdir=a.workdir.resolve())  # fmt: skip
+                              hold_base=a.hold_base, policy=a.policy, workdir=a.workdir.resolve(),
+                              policy_params=policy_params)  # fmt: skip
             t0 = time.monotonic()
             for attempt in (1, 2):  # a run whose policy never took over is retried once (see the notes)
                 ros = run_one(cfg, clip, lease.domain_id, a.workdir.resolve() / "logs", 900.0)
@@ -169,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     md = [
         f"# Sim-to-sim parity — {clip.name}, {min(a.seconds, clip.duration):.1f} s\n",
         f"{desc}\n",
+        *([f"policy_node parameters of (b) beyond the bringup's: {', '.join(a.param)}\n"] if a.param else []),
         "Written by `ros2 run m3imic_bringup parity` (`src/m3imic_bringup/m3imic_bringup/parity.py`). "
         "(a) the training environment, (b) reference node → policy node → sim node in lockstep; both start "
         "at the clip's first frame at rest and are scored by `m3imic_core.tracking_metrics` on the same frames.\n",

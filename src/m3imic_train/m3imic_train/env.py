@@ -58,6 +58,9 @@ class EnvConfig:
     randomize: bool = True
     observation_noise: bool = True
     default_joint_offset: float = 0.01  # rad
+    #: clamp position targets to the soft joint limits, as the policy node does before it commands them
+    #: (the deployed action -> target map; off only to reproduce runs before 2026-12-13 21:50)
+    clamp_targets: bool = True
     reset_noise: ResetNoise = field(default_factory=ResetNoise)
     pushes: PushConfig = field(default_factory=PushConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
@@ -123,6 +126,7 @@ class M3imicEnv:
         self._contact = torch.as_tensor(idx.contact_force)
         self.default_q = torch.as_tensor(robot.DEFAULT_JOINT_POS, **f32)
         self.action_scale = torch.as_tensor(robot.ACTION_SCALE, **f32)
+        self.soft_lo, self.soft_hi = (torch.as_tensor(robot.SOFT_JOINT_LIMITS[:, i], **f32) for i in (0, 1))
         self.noise_scale = obs.proprioception_noise_scale()
         self.curriculum = FailureCurriculum(motions.num_segments, cfg.curriculum)
         # per-env episode state
@@ -262,6 +266,8 @@ class M3imicEnv:
         self.last_action = self.action
         self.action = actions.detach().float().clamp(-robot.ACTION_CLIP, robot.ACTION_CLIP)
         target = self.default_q + self.joint_offset + self.action_scale * self.action
+        if self.cfg.clamp_targets:
+            target = torch.minimum(torch.maximum(target, self.soft_lo), self.soft_hi)
         self.backend.step(target.double().numpy())
         self.episode_length_buf += 1
         self.t += 1

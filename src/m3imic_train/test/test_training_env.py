@@ -168,3 +168,23 @@ def test_dataset_errors(tmp_path):
     np.savez(tmp_path / "x.npz")
     with pytest.raises(DatasetError, match="no usable clips in split 'test'"):
         MotionLibrary.from_folder(tmp_path, split="test")
+
+
+@pytest.mark.parametrize("clamp", [True, False])
+def test_targets_are_clamped_to_the_soft_limits_as_the_node_does(tmp_path, clamp):
+    lib = MotionLibrary.from_folder(make_tiny_dataset(tmp_path / "ds"), split=None)
+    cfg = EnvConfig(num_envs=2, nthread=1).evaluation()
+    cfg.clamp_targets = clamp
+    env = M3imicEnv(cfg, lib)
+    sent = []
+    step = env.backend.step
+    env.backend.step = lambda target: (sent.append(np.array(target)), step(target))[1]
+    try:
+        env.step(torch.full((2, 29), 100.0))  # far past every limit (the action clip is 10)
+    finally:
+        env.close()
+    lo, hi = robot.SOFT_JOINT_LIMITS[:, 0], robot.SOFT_JOINT_LIMITS[:, 1]
+    unclamped = robot.DEFAULT_JOINT_POS + robot.ACTION_SCALE * robot.ACTION_CLIP
+    want = np.minimum(unclamped, hi) if clamp else unclamped
+    np.testing.assert_allclose(sent[0], np.broadcast_to(want, (2, 29)), rtol=1e-6, atol=1e-6)
+    assert (sent[0] > hi + 0.1).any() != clamp
