@@ -19,8 +19,11 @@ at 50 Hz, so the node tracks for the whole run. The node logs every tick
 Baseline, measured in the same run: a bare rclpy node with a 50 Hz timer
 that does nothing, against the same replayer — the jitter this machine's
 scheduler and the Python executor give without any policy work.
-The policy is a random-weights artifact with the real network sizes
-(m3imic_controller.testing) unless ``--policy`` names a trained one.
+The policy is the shipped artifact (m3imic_core's ``default.pt``), whose
+network the node runs in NumPy (``inference_backend``); ``--policy random``
+takes a random-weights artifact of the real sizes (m3imic_controller.testing),
+which the node runs in TorchScript (it is not a ``DeployedPolicy``), and
+``--policy PATH`` any other.
 """
 
 from __future__ import annotations
@@ -248,7 +251,7 @@ def main() -> int:
     ap.add_argument("--duration", type=float, default=300.0, help="seconds of TRACKING per modality (default 300)")
     ap.add_argument("--baseline-duration", type=float, default=60.0)
     ap.add_argument("--modalities", nargs="+", default=["robot", "human", "ee"])
-    ap.add_argument("--policy", default="", help="artifact (default: random weights, real sizes)")
+    ap.add_argument("--policy", default="", help="artifact (default: the shipped one; 'random': random weights, real sizes)")
     ap.add_argument("--json", default="", help="also write the results here")
     ap.add_argument("--param", action="append", default=[], metavar="NAME:=VALUE",
                     help="extra policy_node parameter, e.g. --param realtime_priority:=50 (repeatable)")
@@ -272,6 +275,10 @@ def main() -> int:
     work = Path(tempfile.mkdtemp(prefix="bench_policy_"))
     policy = a.policy
     if not policy:
+        from m3imic_core.artifact import default_artifact_path
+
+        policy = str(default_artifact_path()) if default_artifact_path().is_file() else "random"
+    if policy == "random":
         from m3imic_controller.testing import make_test_artifact
 
         policy = str(make_test_artifact(work / "random_policy.pt", seed=0, action_gain=0.1))
