@@ -3,7 +3,7 @@ split: train
 clips:
 - amp_WalkandRun_*
 max_clips: 0
-run_dir: runs/loco_v4
+run_dir: runs/loco_v5
 iterations: 12000
 save_interval: 10
 keep_last: 3
@@ -20,6 +20,7 @@ env:
   randomize: true
   observation_noise: true
   default_joint_offset: 0.01
+  clamp_targets: true
   reset_noise:
     xy: 0.05
     z: 0.01
@@ -45,7 +46,7 @@ env:
     gravity_z: 0.8
     end_effector_height: 0.25
   reward_weights:
-    anchor_lin_vel: 0.5
+    anchor_lin_vel: 1.0
     anchor_orientation: 0.5
     body_position: 1.0
     body_orientation: 1.0
@@ -55,6 +56,14 @@ env:
     joint_limit: -10.0
     undesired_contacts: -0.1
     anchor_position: 0.5
+  reward_sigmas:
+    anchor_lin_vel: 0.5
+    anchor_orientation: 0.4
+    body_position: 0.3
+    body_orientation: 0.4
+    body_lin_vel: 1.0
+    body_ang_vel: 3.14
+    anchor_position: 0.3
 ppo:
   num_steps_per_env: 24
   num_learning_epochs: 5
