@@ -267,7 +267,7 @@ class M3imicEnv:
         self.action = actions.detach().float().clamp(-robot.ACTION_CLIP, robot.ACTION_CLIP)
         target = self.default_q + self.joint_offset + self.action_scale * self.action
         if self.cfg.clamp_targets:
-            target = torch.minimum(torch.maximum(target, self.soft_lo), self.soft_hi)
+            target = target.clamp(self.soft_lo, self.soft_hi)
         self.backend.step(target.double().numpy())
         self.episode_length_buf += 1
         self.t += 1
