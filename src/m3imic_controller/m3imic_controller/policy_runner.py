@@ -68,12 +68,12 @@ def resolve_policy_path(policy: str) -> Path:
 class PolicyRunner:
     """A validated policy artifact plus the robot facts from its metadata."""
 
-    def __init__(self, module, metadata: dict, source: str = "policy", use_act: bool = True,
-                 twin: NumpyPolicy | None = None, backend_note: str = ""):
+    def __init__(self, module, metadata: dict, source: str = "policy", use_act: bool = True):
         self.module = module
-        self.twin = twin  # the NumPy twin the network runs in, checked by load(); None: TorchScript
-        self.backend = "numpy" if twin is not None else "torch"
-        self.backend_note = backend_note
+        # the network runs in TorchScript unless load() has checked a NumPy twin and set it here
+        self.twin: NumpyPolicy | None = None
+        self.backend = "torch"
+        self.backend_note = ""
         self.metadata = metadata
         self.source = source
         # encode-once + act-per-tick when the artifact declares act (and the module has it); else forward
