@@ -14,7 +14,9 @@ termination, the end of its clip or 10 s. Per episode:
 
 The policy is the exported artifact (TorchScript), i.e. exactly what the
 policy node runs; the observations are built by the training environment.
-Writes a markdown table, a JSON file and a plot to ``--out``.
+Writes a markdown table (overall, then per clip: an overall success figure
+hides which motions fail — on the locomotion set it is the jogs), a JSON file
+and a plot to ``--out``.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ class EpisodeMetrics:
     vel_mps: np.ndarray
     length_s: np.ndarray
     error_curve_mm: np.ndarray  # (T,) mean mpkpe over running episodes per step
+    clip: np.ndarray  # (E,) index of the clip the episode ran on
 
     def summary(self) -> dict[str, float]:
         return {
@@ -54,6 +57,20 @@ class EpisodeMetrics:
             "episode_s": float(self.length_s.mean()),
         }
 
+    def per_clip(self, clip_names: list[str]) -> dict[str, dict[str, float]]:
+        """The summary restricted to each clip's episodes (clips no episode started on are left out)."""
+        out = {}
+        for c, name in enumerate(clip_names):
+            m = self.clip == c
+            if m.any():
+                out[name] = {
+                    "episodes": int(m.sum()),
+                    "success_pct": 100.0 * float(self.success[m].mean()),
+                    "mpkpe_mm": float(self.mpkpe_mm[m].mean()),
+                    "vel_mps": float(self.vel_mps[m].mean()),
+                }
+        return out
+
 
 def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
     """One episode per environment from its reset point; returns per-episode metrics."""
@@ -64,6 +81,7 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
     sums = {k: torch.zeros(N) for k in ("mpkpe", "mpjae", "vel")}
     steps = torch.zeros(N)
     curve = []
+    clip = env.clip.clone()  # episodes start at their reset points; one episode per env
     obs = env.get_observations()
     with torch.inference_mode():
         for _ in range(env.max_episode_length):
@@ -91,6 +109,7 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
         vel_mps=(sums["vel"] / n).numpy(),
         length_s=(steps * env.dt).numpy(),
         error_curve_mm=np.array(curve),
+        clip=clip.numpy(),
     )
 
 
@@ -102,7 +121,7 @@ def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], mo
     results: dict = {"policy": str(policy_path), "provenance": meta.get("provenance", {}), "splits": {}}
     for split in splits:
         lib = MotionLibrary.from_folder(dataset, split=split, names=clips or None)
-        results["splits"][split] = {"clips": lib.num_clips}
+        results["splits"][split] = {"clips": lib.num_clips, "per_clip": {}}
         for modality in modalities:
             cfg = (base_cfg or EnvConfig()).evaluation()
             cfg.num_envs, cfg.seed = num_envs, seed
@@ -112,6 +131,7 @@ def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], mo
             finally:
                 env.close()
             results["splits"][split][modality] = {**m.summary(), "error_curve_mm": m.error_curve_mm.tolist()}
+            results["splits"][split]["per_clip"][modality] = m.per_clip(list(lib.clip_names))
     return results
 
 
@@ -125,6 +145,26 @@ def markdown_table(results: dict) -> str:
                 r = per[mod]
                 lines.append(f"| {split} ({per['clips']} clips) | {names[mod]} | {r['episodes']} | {r['success_pct']:.1f} | "
                              f"{r['mpkpe_mm']:.1f} | {r['mpjae_rad']:.3f} | {r['vel_mps']:.3f} | {r['episode_s']:.2f} |")  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
+def per_clip_table(results: dict) -> str:
+    """Success and E_vel per clip and modality: where an overall figure loses its points."""
+    lines = []
+    for split, per in results["splits"].items():
+        mods = [m for m in layout.MODALITIES if m in per.get("per_clip", {})]
+        if not mods:
+            continue
+        lines += [f"\n### {split}: per clip\n",
+                  "| clip | episodes | " + " | ".join(f"success {m} (%)" for m in mods)
+                  + " | " + " | ".join(f"E_vel {m} (m/s)" for m in mods) + " |",
+                  "|---|---|" + "---|" * (2 * len(mods))]  # fmt: skip
+        clips = per["per_clip"][mods[0]]
+        for name in clips:
+            rows = [per["per_clip"][m].get(name) for m in mods]
+            succ = " | ".join(f"{r['success_pct']:.0f}" if r else "" for r in rows)
+            vel = " | ".join(f"{r['vel_mps']:.2f}" if r else "" for r in rows)
+            lines.append(f"| {name} | {clips[name]['episodes']} | {succ} | {vel} |")
     return "\n".join(lines) + "\n"
 
 
@@ -174,10 +214,11 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(res)
-    (out / "eval.md").write_text(f"# m3imic-eval of {a.policy}\n\n{table}")
+    (out / "eval.md").write_text(f"# m3imic-eval of {a.policy}\n\n{table}{per_clip_table(res)}")
     (out / "eval.json").write_text(json.dumps(res, indent=1))
     plot(res, out / "error.png")
     print(table)
+    print(per_clip_table(res))
     print(f"m3imic-eval: wrote {out}/eval.md, eval.json, error.png")
     return 0
 

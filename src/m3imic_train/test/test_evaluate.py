@@ -1,0 +1,52 @@
+"""m3imic-eval: the shipped policy on real clips, overall and per clip."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from m3imic_core import artifact
+from m3imic_train import evaluate
+
+from training_fixtures import make_tiny_dataset
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    return make_tiny_dataset(tmp_path_factory.mktemp("ds"), frames=150)
+
+
+def test_eval_writes_overall_and_per_clip_results(tiny, tmp_path):
+    out = tmp_path / "eval"
+    rc = evaluate.main([str(artifact.default_artifact_path()), "--dataset", str(tiny), "--splits", "train,test",
+                        "--modalities", "robot,ee", "--num-envs", "6", "--out", str(out)])  # fmt: skip
+    assert rc == 0
+    res = json.loads((out / "eval.json").read_text())
+    for split, clip in (("train", "tiny_0"), ("test", "tiny_1")):
+        per = res["splits"][split]
+        for mod in ("robot", "ee"):
+            overall, by_clip = per[mod], per["per_clip"][mod]
+            # one clip per split here: its row is the whole split, to the episode
+            assert list(by_clip) == [clip]
+            assert by_clip[clip]["episodes"] == overall["episodes"] == 6
+            assert by_clip[clip]["success_pct"] == pytest.approx(overall["success_pct"])
+            assert by_clip[clip]["vel_mps"] == pytest.approx(overall["vel_mps"])
+            # the shipped policy follows a walk it was trained on: it does not fall in 3 s from rest
+            if clip == "tiny_0":
+                assert overall["success_pct"] == 100.0 and overall["mpkpe_mm"] < 90.0
+    md = (out / "eval.md").read_text()
+    assert "### train: per clip" in md and "| tiny_0 | 6 |" in md and "success ee (%)" in md
+    assert (out / "error.png").stat().st_size > 0
+
+
+def test_per_clip_splits_episodes_by_their_clip():
+    import numpy as np
+
+    m = evaluate.EpisodeMetrics(success=np.array([True, False, True, True]), mpkpe_mm=np.array([10.0, 30.0, 20.0, 40.0]),
+                                mpjae_rad=np.zeros(4), vel_mps=np.array([0.1, 0.5, 0.2, 0.2]), length_s=np.ones(4),
+                                error_curve_mm=np.zeros(3), clip=np.array([1, 1, 0, 2]))  # fmt: skip
+    per = m.per_clip(["a", "b", "c", "never_started"])
+    assert list(per) == ["a", "b", "c"]
+    assert per["b"] == {"episodes": 2, "success_pct": 50.0, "mpkpe_mm": 20.0, "vel_mps": 0.3}
+    assert per["a"]["success_pct"] == 100.0 and per["c"]["mpkpe_mm"] == 40.0
