@@ -34,6 +34,7 @@ from m3imic_core import artifact, layout, tracking_metrics
 from m3imic_train.env import EnvConfig, M3imicEnv
 from m3imic_train.motion_library import MotionLibrary
 
+ANCHOR = tracking_metrics.ANCHOR
 OBS_GROUP = {"robot": "ref_robot", "human": "ref_human", "ee": "ref_ee"}
 
 
@@ -43,6 +44,8 @@ class EpisodeMetrics:
     mpkpe_mm: np.ndarray
     mpjae_rad: np.ndarray
     vel_mps: np.ndarray
+    speed_mps: np.ndarray  # (E,) mean horizontal pelvis speed of the robot
+    ref_speed_mps: np.ndarray  # (E,) and of the reference over the same steps
     length_s: np.ndarray
     error_curve_mm: np.ndarray  # (T,) mean mpkpe over running episodes per step
     clip: np.ndarray  # (E,) index of the clip the episode ran on
@@ -54,6 +57,8 @@ class EpisodeMetrics:
             "mpkpe_mm": float(self.mpkpe_mm.mean()),
             "mpjae_rad": float(self.mpjae_rad.mean()),
             "vel_mps": float(self.vel_mps.mean()),
+            "speed_mps": float(self.speed_mps.mean()),
+            "ref_speed_mps": float(self.ref_speed_mps.mean()),
             "episode_s": float(self.length_s.mean()),
         }
 
@@ -68,6 +73,8 @@ class EpisodeMetrics:
                     "success_pct": 100.0 * float(self.success[m].mean()),
                     "mpkpe_mm": float(self.mpkpe_mm[m].mean()),
                     "vel_mps": float(self.vel_mps[m].mean()),
+                    "speed_mps": float(self.speed_mps[m].mean()),
+                    "ref_speed_mps": float(self.ref_speed_mps[m].mean()),
                 }
         return out
 
@@ -78,7 +85,7 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
     m_idx = layout.MODALITIES.index(modality)
     active = torch.ones(N, dtype=torch.bool)
     failed = torch.zeros(N, dtype=torch.bool)
-    sums = {k: torch.zeros(N) for k in ("mpkpe", "mpjae", "vel")}
+    sums = {k: torch.zeros(N) for k in ("mpkpe", "mpjae", "vel", "speed", "ref_speed")}
     steps = torch.zeros(N)
     curve = []
     clip = env.clip.clone()  # episodes start at their reset points; one episode per env
@@ -91,7 +98,9 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
             mpkpe = env._mpkpe(s)
             mpjae = tracking_metrics.mpjae(s.joint_pos, s.ref_joint_pos)
             vel = tracking_metrics.anchor_velocity_error(s.body_lin_vel, s.ref_body_lin_vel)
-            for k, v in (("mpkpe", mpkpe), ("mpjae", mpjae), ("vel", vel)):
+            speed = torch.linalg.norm(s.body_lin_vel[:, ANCHOR, :2], dim=-1)
+            ref_speed = torch.linalg.norm(s.ref_body_lin_vel[:, ANCHOR, :2], dim=-1)
+            for k, v in (("mpkpe", mpkpe), ("mpjae", mpjae), ("vel", vel), ("speed", speed), ("ref_speed", ref_speed)):
                 sums[k] += torch.where(active, v, torch.zeros_like(v))
             steps += active.float()
             curve.append(float(1000.0 * mpkpe[active].mean()) if active.any() else np.nan)
@@ -107,6 +116,8 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
         mpkpe_mm=(1000.0 * sums["mpkpe"] / n).numpy(),
         mpjae_rad=(sums["mpjae"] / n).numpy(),
         vel_mps=(sums["vel"] / n).numpy(),
+        speed_mps=(sums["speed"] / n).numpy(),
+        ref_speed_mps=(sums["ref_speed"] / n).numpy(),
         length_s=(steps * env.dt).numpy(),
         error_curve_mm=np.array(curve),
         clip=clip.numpy(),
@@ -149,7 +160,8 @@ def markdown_table(results: dict) -> str:
 
 
 def per_clip_table(results: dict) -> str:
-    """Success and E_vel per clip and modality: where an overall figure loses its points."""
+    """Success and E_vel per clip and modality, and the pelvis speed beside the reference's: where an
+    overall figure loses its points, and whether a velocity error is a robot that does not keep up."""
     lines = []
     for split, per in results["splits"].items():
         mods = [m for m in layout.MODALITIES if m in per.get("per_clip", {})]
@@ -157,14 +169,15 @@ def per_clip_table(results: dict) -> str:
             continue
         lines += [f"\n### {split}: per clip\n",
                   "| clip | episodes | " + " | ".join(f"success {m} (%)" for m in mods)
-                  + " | " + " | ".join(f"E_vel {m} (m/s)" for m in mods) + " |",
-                  "|---|---|" + "---|" * (2 * len(mods))]  # fmt: skip
+                  + " | " + " | ".join(f"E_vel {m} (m/s)" for m in mods) + f" | pelvis speed {mods[0]} / reference (m/s) |",
+                  "|---|---|" + "---|" * (2 * len(mods) + 1)]  # fmt: skip
         clips = per["per_clip"][mods[0]]
         for name in clips:
             rows = [per["per_clip"][m].get(name) for m in mods]
             succ = " | ".join(f"{r['success_pct']:.0f}" if r else "" for r in rows)
             vel = " | ".join(f"{r['vel_mps']:.2f}" if r else "" for r in rows)
-            lines.append(f"| {name} | {clips[name]['episodes']} | {succ} | {vel} |")
+            sp = f"{clips[name]['speed_mps']:.2f} / {clips[name]['ref_speed_mps']:.2f}"
+            lines.append(f"| {name} | {clips[name]['episodes']} | {succ} | {vel} | {sp} |")
     return "\n".join(lines) + "\n"
 
 

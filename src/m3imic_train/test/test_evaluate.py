@@ -32,6 +32,8 @@ def test_eval_writes_overall_and_per_clip_results(tiny, tmp_path):
             assert by_clip[clip]["episodes"] == overall["episodes"] == 6
             assert by_clip[clip]["success_pct"] == pytest.approx(overall["success_pct"])
             assert by_clip[clip]["vel_mps"] == pytest.approx(overall["vel_mps"])
+            # the clips are a walk and a jog: the reference moves, and so does the robot
+            assert overall["ref_speed_mps"] > 0.3 and overall["speed_mps"] > 0.1
             # the shipped policy follows a walk it was trained on: it does not fall in 3 s from rest
             if clip == "tiny_0":
                 assert overall["success_pct"] == 100.0 and overall["mpkpe_mm"] < 90.0
@@ -44,9 +46,12 @@ def test_per_clip_splits_episodes_by_their_clip():
     import numpy as np
 
     m = evaluate.EpisodeMetrics(success=np.array([True, False, True, True]), mpkpe_mm=np.array([10.0, 30.0, 20.0, 40.0]),
-                                mpjae_rad=np.zeros(4), vel_mps=np.array([0.1, 0.5, 0.2, 0.2]), length_s=np.ones(4),
+                                mpjae_rad=np.zeros(4), vel_mps=np.array([0.1, 0.5, 0.2, 0.2]),
+                                speed_mps=np.array([0.3, 0.1, 0.0, 0.5]), ref_speed_mps=np.array([0.4, 0.4, 0.1, 0.6]),
+                                length_s=np.ones(4),
                                 error_curve_mm=np.zeros(3), clip=np.array([1, 1, 0, 2]))  # fmt: skip
     per = m.per_clip(["a", "b", "c", "never_started"])
     assert list(per) == ["a", "b", "c"]
-    assert per["b"] == {"episodes": 2, "success_pct": 50.0, "mpkpe_mm": 20.0, "vel_mps": 0.3}
+    assert per["b"] == pytest.approx({"episodes": 2, "success_pct": 50.0, "mpkpe_mm": 20.0, "vel_mps": 0.3,
+                                      "speed_mps": 0.2, "ref_speed_mps": 0.4})
     assert per["a"]["success_pct"] == 100.0 and per["c"]["mpkpe_mm"] == 40.0
