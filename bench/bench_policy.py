@@ -35,6 +35,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -144,8 +145,11 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
     stamps: list[float] = []
     computes: list[float] = []
 
+    walls: list[float] = []
+
     def tick() -> None:
         t = time.perf_counter()
+        walls.append(t)
         stamps.append(node.get_clock().now().nanoseconds * 1e-9)
         computes.append(time.perf_counter() - t)
 
@@ -153,13 +157,62 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
     t0 = time.monotonic()
     while time.monotonic() - t0 < duration:
         rclpy.spin_once(node, timeout_sec=0.1)
-    np.savez(out, compute=np.array(computes), period=np.diff(np.array(stamps)), state=np.array(["TRACKING"] * len(stamps)))
+    np.savez(out, compute=np.array(computes), period=np.diff(np.array(stamps)), state=np.array(["TRACKING"] * len(stamps)),
+             wall=np.array(walls))
     node.destroy_node()
     rclpy.try_shutdown()
 
 
+# ---------------------------------------------------------------- hypervisor steal
+class StealSampler:
+    """Samples the machine's steal time (``/proc/stat``: time a virtual CPU was ready but the
+    hypervisor ran something else) every 5 ms on ``time.monotonic``, the clock of the node's
+    ``perf_counter`` tick stamps: a missed tick whose period saw steal was the host's, not the node's."""
+
+    def __init__(self) -> None:
+        self.t: list[float] = []
+        self.steal: list[float] = []  # seconds, all CPUs together
+        self._stop = threading.Event()
+        self._hz = os.sysconf("SC_CLK_TCK")
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def read(self) -> float | None:
+        try:
+            with open("/proc/stat") as f:
+                fields = f.readline().split()
+            return int(fields[8]) / self._hz
+        except (OSError, IndexError, ValueError):
+            return None  # not Linux, or a kernel without the column
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            v = self.read()
+            if v is None:
+                return
+            self.t.append(time.monotonic())
+            self.steal.append(v)
+            self._stop.wait(0.005)
+
+    def __enter__(self) -> "StealSampler":
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def steal_between(self, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+        """Steal (s) in each interval [t0, t1], from the samples around it; NaN without samples."""
+        if len(self.t) < 2:
+            return np.full(np.shape(t0), np.nan)
+        t, v = np.asarray(self.t), np.asarray(self.steal)
+        lo = np.clip(np.searchsorted(t, t0, side="right") - 1, 0, t.size - 1)
+        hi = np.clip(np.searchsorted(t, t1, side="left"), 0, t.size - 1)
+        return v[hi] - v[lo]
+
+
 # ---------------------------------------------------------------- analysis
-def summarize(path: str, name: str) -> dict:
+def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
     d = np.load(path)
     state = d["state"]
     comp = d["compute"]
@@ -183,6 +236,14 @@ def summarize(path: str, name: str) -> dict:
         "jitter_ms": {"p50": pct(jit, 50), "p99": pct(jit, 99), "max": float(jit.max()) if jit.size else float("nan")},
         "missed_ticks": missed,
     }  # fmt: skip
+    if steal is not None and "wall" in d.files and len(d["wall"]) == len(track):
+        # the missed ticks' periods (tick i-1 -> i, perf_counter = CLOCK_MONOTONIC) against the host's steal
+        w = d["wall"]
+        late = np.nonzero((np.diff(w) > 1.5 * PERIOD) & track[1:])[0]
+        st = steal.steal_between(w[late], w[late + 1])
+        total = steal.steal_between(np.array([w[track][0]]), np.array([w[track][-1]]))[0] if track.any() else np.nan
+        row["steal"] = {"missed_with_steal": int(np.sum(st > 0)), "missed_wall": int(late.size),
+                        "seconds_total": float(total)}  # fmt: skip
     if "dropped_references" in d.files:
         row["dropped_references"] = int(d["dropped_references"])
     if "prewarm" in d.files and d["prewarm"].size and "wall" in d.files and track.any():
@@ -217,31 +278,32 @@ def run_phase(kind: str, modality: str, duration: float, policy: str, work: Path
     rep = _start([sys.executable, __file__, "--replay", modality, "--replay-duration", str(duration + 240)],
                  domain, work / f"replay_{kind}_{modality}.log")  # fmt: skip
     load0 = os.getloadavg()[0]
-    if kind == "baseline":
-        prio = [kv.split(":=")[1] for kv in node_params if kv.startswith("realtime_priority:=")]
-        node = _start([sys.executable, __file__, "--bare-timer", str(duration), "--bare-out", str(out),
-                       "--bare-prio", prio[0] if prio else "0"], domain, work / "bare.log")  # fmt: skip
-        node.wait(duration + 120)
-    else:
-        exe = rosutil.executable_path("m3imic_controller", "policy_node")
-        log = work / f"policy_{modality}.log"
-        node = _start([str(exe), "--ros-args", "-p", f"policy:={policy}", "-p", f"modality:={modality}",
-                       "-p", "auto_enable:=true", "-p", "ramp_duration:=1.0", "-p", f"timing_log:={out}",
-                       *[x for kv in node_params for x in ("-p", kv)]],
-                      domain, log)  # fmt: skip
-        deadline = time.monotonic() + 180.0
-        while "-> TRACKING" not in log.read_text(errors="replace"):
-            if time.monotonic() > deadline or node.poll() is not None:
-                _stop(node)
-                _stop(rep)
-                raise RuntimeError(f"policy {modality}: never started TRACKING; see {log}")
-            time.sleep(0.5)
-        time.sleep(duration + 1.0)  # + the STANDBY -> TRACKING blend
-        _stop(node)
-    _stop(rep)
+    with StealSampler() as steal:
+        if kind == "baseline":
+            prio = [kv.split(":=")[1] for kv in node_params if kv.startswith("realtime_priority:=")]
+            node = _start([sys.executable, __file__, "--bare-timer", str(duration), "--bare-out", str(out),
+                           "--bare-prio", prio[0] if prio else "0"], domain, work / "bare.log")  # fmt: skip
+            node.wait(duration + 120)
+        else:
+            exe = rosutil.executable_path("m3imic_controller", "policy_node")
+            log = work / f"policy_{modality}.log"
+            node = _start([str(exe), "--ros-args", "-p", f"policy:={policy}", "-p", f"modality:={modality}",
+                           "-p", "auto_enable:=true", "-p", "ramp_duration:=1.0", "-p", f"timing_log:={out}",
+                           *[x for kv in node_params for x in ("-p", kv)]],
+                          domain, log)  # fmt: skip
+            deadline = time.monotonic() + 180.0
+            while "-> TRACKING" not in log.read_text(errors="replace"):
+                if time.monotonic() > deadline or node.poll() is not None:
+                    _stop(node)
+                    _stop(rep)
+                    raise RuntimeError(f"policy {modality}: never started TRACKING; see {log}")
+                time.sleep(0.5)
+            time.sleep(duration + 1.0)  # + the STANDBY -> TRACKING blend
+            _stop(node)
+        _stop(rep)
     if not out.is_file():
         raise RuntimeError(f"{kind} {modality}: no timing log; see {work}")
-    row = summarize(str(out), f"{kind}:{modality}")
+    row = summarize(str(out), f"{kind}:{modality}", steal)
     row["loadavg_1min_start"], row["loadavg_1min_end"] = load0, os.getloadavg()[0]
     return row
 
@@ -297,6 +359,10 @@ def main() -> int:
         print(f"{r['name']:<16}{r['seconds']:>6.0f}{c['p50']:>10.3f}{c['p99']:>8.3f}{c['max']:>8.2f}"
               f"{j['p50']:>10.3f}{j['p99']:>8.3f}{j['max']:>8.2f}{r['missed_ticks']:>8}"
               f"{r['loadavg_1min_start']:>6.1f}-{r['loadavg_1min_end']:<4.1f}")  # fmt: skip
+        if r.get("steal", {}).get("missed_wall"):
+            st = r["steal"]
+            print(f"{'':<16}{st['missed_with_steal']} of {st['missed_wall']} late periods saw hypervisor steal "
+                  f"({1e3 * st['seconds_total']:.0f} ms of steal in the run)")
         if "prewarm_lead_ms" in r:
             pl = r["prewarm_lead_ms"]
             print(f"{'':<16}prewarm started {pl['p50']:.2f} ms (p50; p1 {pl['p1']:.2f}) before the tick, {pl['n']} ticks")

@@ -30,6 +30,7 @@ policy_node:
     realtime_priority: 0             # SCHED_FIFO priority (1-99) of the control thread; 0 = off
     encode_on_arrival: false         # true: encode reference windows in their callback, not in the tick
     reference_thread: false          # true: reference callbacks on a second executor thread (encoder beside the tick)
+    gil_switch_interval: 0.0         # s, Python's thread switch interval; 0 = Python's 5 ms (with reference_thread: 0.0001)
     prewarm_lead: 0.0                # s before each tick to run its network on the newest inputs (warm caches); 0 = off
     trace_observations: true
     timing_log: ""

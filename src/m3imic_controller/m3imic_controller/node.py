@@ -64,6 +64,11 @@ def _float(desc: str, lo: float, hi: float) -> ParameterDescriptor:
     return ParameterDescriptor(description=desc, floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
 
 
+def _read_only(d: ParameterDescriptor) -> ParameterDescriptor:
+    d.read_only = True
+    return d
+
+
 def _int(desc: str, lo: int, hi: int) -> ParameterDescriptor:
     return ParameterDescriptor(description=desc, integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
 
@@ -117,6 +122,10 @@ PARAMETERS = {
         description="handle reference messages (parse, window, with encode_on_arrival the encoder) on a worker "
                     "thread, beside the tick instead of before it on the executor thread; a window is stored "
                     "with its latent, and a tick that finds a window not encoded encodes it itself", read_only=True)),
+    "gil_switch_interval": (0.0, _read_only(_float(
+        "Python's thread switch interval (sys.setswitchinterval) [s]; 0 = Python's 5 ms. With "
+        "reference_thread, a tick that wakes while the worker holds the interpreter waits up to this long "
+        "for it", 0.0, 0.01))),
     "prewarm_lead": (0.0, _float(
         "wall clock only: this long before each tick, run the tick's network work on the newest inputs and "
         "discard it, so that the tick runs with warm caches (same commands; costs one more forward pass "
@@ -182,6 +191,8 @@ class PolicyNode(Node):
 
         if p["realtime_priority"] > 0:
             self._set_realtime(p["realtime_priority"])
+        if p["gil_switch_interval"] > 0:
+            sys.setswitchinterval(p["gil_switch_interval"])
         path = resolve_policy_path(p["policy"])  # raises ArtifactError with how-to when no default exists
         if p["inference_backend"] not in BACKENDS:
             raise ValueError(f"parameter inference_backend={p['inference_backend']!r}: one of {', '.join(BACKENDS)}")
@@ -598,6 +609,7 @@ class PolicyNode(Node):
             "policy": self.runner.source, "inference_backend": self.runner.backend,
             "last_problem": self.ctl.last_problem or "none",
             "prewarms": str(self.prewarms), "prewarm_rephases": str(self.prewarm_rephases),
+            "reference_thread": str(self._ref_queue is not None), "gil_switch_interval": f"{sys.getswitchinterval():.6f}",
         }  # fmt: skip
         d.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
         arr = DiagnosticArray(status=[d])

@@ -278,13 +278,16 @@ def test_prewarm_runs_the_network_before_each_tracking_tick(ros_graph, start_nod
 
 @pytest.mark.parametrize("encoding", [
     {},  # the default: encode + act in the tick, one executor thread
-    {"encode_on_arrival": True, "reference_thread": True},  # encoder on the reference worker, beside the tick
+    # encoder on the reference worker, beside the tick, with the short interpreter switch interval that goes with it
+    {"encode_on_arrival": True, "reference_thread": True, "gil_switch_interval": 0.0001},
 ], ids=["in_tick", "on_arrival_thread"])  # fmt: skip
 def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, switch_artifact_path, encoding):
     """Against the sim node in lockstep with the base held; with the encoder in the tick, and on the
     reference worker thread (whose store releases the held lockstep ticks). That both give forward's
     commands bit for bit is tested ROS-free (test_controller)."""
     rosutil.require_workspace(("m3imic_msgs", "m3imic_controller", "m3imic_sim"))
+    from diagnostic_msgs.msg import DiagnosticArray
+
     rig = Rig(ros_graph, sim_time=True)
     # the rig's references follow /clock from this test process, outside the lockstep loop: without the
     # wait a busy machine lets them fall more than reference_timeout behind (TRACKING -> STANDBY at random).
@@ -298,6 +301,11 @@ def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, sw
     })  # fmt: skip
     rig.wait_state("WAIT", 90.0)  # no robot state yet: nothing commanded
     assert not rig.commands
+    diag = ros_graph.collect(DiagnosticArray, "/diagnostics", 1, 10.0)
+    assert diag, "no /diagnostics"
+    values = {kv.key: kv.value for kv in diag[0].status[0].values}
+    assert values["reference_thread"] == str(encoding.get("reference_thread", False))
+    assert float(values["gil_switch_interval"]) == pytest.approx(encoding.get("gil_switch_interval", 0.005))
     start_node("m3imic_sim", "sim_node", parameters={"clock_mode": "lockstep", "hold_base": True, "publish_ground_truth": False})
     rig.wait_state("RAMP", 90.0, seen=True)
     rig.wait_state("STANDBY", 60.0)
