@@ -207,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
         "- (a) reads body poses and velocities from MuJoCo sensors after `mujoco.rollout` (computed at the start "
         "of the last physics substep), (b) from `mj_kinematics` after the period (`Simulator.body_poses`): up to "
         "one 5 ms physics step apart.",
-        "- The policy node clamps q* to the soft joint limits (90 % of the range); the training env does not.",
+        "- Not a difference: both clamp q* to the soft joint limits (90 % of the range), the policy node before it "
+        "commands, the training env (`env.clamp_targets`) before its PD.",
         "",
     ]  # fmt: skip
     a.out.parent.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,7 @@ split: train
 clips:
 - amp_WalkandRun_*
 max_clips: 0
-run_dir: runs/loco_v5
+run_dir: runs/loco_v6
 iterations: 12000
 save_interval: 10
 keep_last: 3
