@@ -19,6 +19,20 @@ def test_params_yaml_lists_every_node_parameter_with_its_default():
         assert params[name] == default and type(params[name]) is type(default), name
 
 
+def test_realtime_overlay_sets_known_parameters_within_their_ranges():
+    pytest.importorskip("m3imic_msgs.msg", reason="m3imic_msgs not built/sourced")
+    from m3imic_controller.node import PARAMETERS
+
+    overlay = yaml.safe_load((PKG / "config" / "realtime.yaml").read_text())["policy_node"]["ros__parameters"]
+    assert overlay and set(overlay) <= set(PARAMETERS), set(overlay) - set(PARAMETERS)
+    for name, value in overlay.items():
+        default, desc = PARAMETERS[name]
+        assert type(value) is type(default), name
+        assert value != default, f"{name}: the overlay repeats the default"
+        for r in (*desc.floating_point_range, *desc.integer_range):
+            assert r.from_value <= value <= r.to_value, name
+
+
 def test_launch_file_starts_sim_reference_and_policy():
     src = (PKG / "launch" / "sim_stack.launch.py").read_text()
     tree = ast.parse(src)
