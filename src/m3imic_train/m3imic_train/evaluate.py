@@ -50,33 +50,23 @@ class EpisodeMetrics:
     error_curve_mm: np.ndarray  # (T,) mean mpkpe over running episodes per step
     clip: np.ndarray  # (E,) index of the clip the episode ran on
 
-    def summary(self) -> dict[str, float]:
+    def summary(self, mask: np.ndarray | None = None) -> dict[str, float]:
+        """Means over the episodes (those where ``mask`` is true, if given)."""
+        m = np.ones(self.success.shape, dtype=bool) if mask is None else mask
         return {
-            "episodes": int(self.success.size),
-            "success_pct": 100.0 * float(self.success.mean()),
-            "mpkpe_mm": float(self.mpkpe_mm.mean()),
-            "mpjae_rad": float(self.mpjae_rad.mean()),
-            "vel_mps": float(self.vel_mps.mean()),
-            "speed_mps": float(self.speed_mps.mean()),
-            "ref_speed_mps": float(self.ref_speed_mps.mean()),
-            "episode_s": float(self.length_s.mean()),
+            "episodes": int(m.sum()),
+            "success_pct": 100.0 * float(self.success[m].mean()),
+            "mpkpe_mm": float(self.mpkpe_mm[m].mean()),
+            "mpjae_rad": float(self.mpjae_rad[m].mean()),
+            "vel_mps": float(self.vel_mps[m].mean()),
+            "speed_mps": float(self.speed_mps[m].mean()),
+            "ref_speed_mps": float(self.ref_speed_mps[m].mean()),
+            "episode_s": float(self.length_s[m].mean()),
         }
 
     def per_clip(self, clip_names: list[str]) -> dict[str, dict[str, float]]:
-        """The summary restricted to each clip's episodes (clips no episode started on are left out)."""
-        out = {}
-        for c, name in enumerate(clip_names):
-            m = self.clip == c
-            if m.any():
-                out[name] = {
-                    "episodes": int(m.sum()),
-                    "success_pct": 100.0 * float(self.success[m].mean()),
-                    "mpkpe_mm": float(self.mpkpe_mm[m].mean()),
-                    "vel_mps": float(self.vel_mps[m].mean()),
-                    "speed_mps": float(self.speed_mps[m].mean()),
-                    "ref_speed_mps": float(self.ref_speed_mps[m].mean()),
-                }
-        return out
+        """The summary of each clip's episodes (clips no episode started on are left out)."""
+        return {name: self.summary(self.clip == c) for c, name in enumerate(clip_names) if (self.clip == c).any()}
 
 
 def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:

@@ -52,6 +52,7 @@ def test_per_clip_splits_episodes_by_their_clip():
                                 error_curve_mm=np.zeros(3), clip=np.array([1, 1, 0, 2]))  # fmt: skip
     per = m.per_clip(["a", "b", "c", "never_started"])
     assert list(per) == ["a", "b", "c"]
-    assert per["b"] == pytest.approx({"episodes": 2, "success_pct": 50.0, "mpkpe_mm": 20.0, "vel_mps": 0.3,
-                                      "speed_mps": 0.2, "ref_speed_mps": 0.4})
+    assert per["b"] == pytest.approx({"episodes": 2, "success_pct": 50.0, "mpkpe_mm": 20.0, "mpjae_rad": 0.0,
+                                      "vel_mps": 0.3, "speed_mps": 0.2, "ref_speed_mps": 0.4, "episode_s": 1.0})
+    assert m.summary()["episodes"] == 4 and m.summary()["success_pct"] == 75.0
     assert per["a"]["success_pct"] == 100.0 and per["c"]["mpkpe_mm"] == 40.0
