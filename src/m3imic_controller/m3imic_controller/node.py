@@ -60,17 +60,16 @@ STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=R
 REFERENCE_TYPES = {"robot": RobotReference, "human": HumanPoseReference, "ee": EndEffectorReference}
 
 
+# The node reads every parameter once, at start-up, except `modality` (switched live, blended): the others
+# are read-only, so that `ros2 param set` is refused rather than accepted and ignored.
 def _float(desc: str, lo: float, hi: float) -> ParameterDescriptor:
-    return ParameterDescriptor(description=desc, floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])
-
-
-def _read_only(d: ParameterDescriptor) -> ParameterDescriptor:
-    d.read_only = True
-    return d
+    return ParameterDescriptor(description=desc, read_only=True,
+                               floating_point_range=[FloatingPointRange(from_value=lo, to_value=hi)])  # fmt: skip
 
 
 def _int(desc: str, lo: int, hi: int) -> ParameterDescriptor:
-    return ParameterDescriptor(description=desc, integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])
+    return ParameterDescriptor(description=desc, read_only=True,
+                               integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])  # fmt: skip
 
 
 #: name -> (default, descriptor); declared up front, range-checked by rclpy
@@ -122,10 +121,10 @@ PARAMETERS = {
         description="handle reference messages (parse, window, with encode_on_arrival the encoder) on a worker "
                     "thread, beside the tick instead of before it on the executor thread; a window is stored "
                     "with its latent, and a tick that finds a window not encoded encodes it itself", read_only=True)),
-    "gil_switch_interval": (0.0, _read_only(_float(
+    "gil_switch_interval": (0.0, _float(
         "Python's thread switch interval (sys.setswitchinterval) [s]; 0 = Python's 5 ms. With "
         "reference_thread, a tick that wakes while the worker holds the interpreter waits up to this long "
-        "for it", 0.0, 0.01))),
+        "for it", 0.0, 0.01)),
     "prewarm_lead": (0.0, _float(
         "wall clock only: this long before each tick, run the tick's network work on the newest inputs and "
         "discard it, so that the tick runs with warm caches (same commands; costs one more forward pass "

@@ -19,6 +19,16 @@ def test_params_yaml_lists_every_node_parameter_with_its_default():
         assert params[name] == default and type(params[name]) is type(default), name
 
 
+def test_only_modality_can_change_at_run_time():
+    """The node applies a parameter change only for ``modality``; the rest are read once at start-up and
+    declared read-only, so that ``ros2 param set`` is refused instead of accepted and ignored."""
+    pytest.importorskip("m3imic_msgs.msg", reason="m3imic_msgs not built/sourced")
+    from m3imic_controller.node import PARAMETERS
+
+    writable = sorted(name for name, (_, desc) in PARAMETERS.items() if not desc.read_only)
+    assert writable == ["modality"]
+
+
 def test_realtime_overlay_sets_known_parameters_within_their_ranges():
     pytest.importorskip("m3imic_msgs.msg", reason="m3imic_msgs not built/sourced")
     from m3imic_controller.node import PARAMETERS
