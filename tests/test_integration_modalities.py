@@ -12,8 +12,8 @@ The robot stands free (no gantry): the test fails if it falls within the 2 s,
 if a command is non-finite or a frame is missing, if the policy does not track
 from the first command after the start gate on every frame, or if the
 root-relative body error exceeds a bound. With the shipped policy (iteration
-6170 of loco_v6) the free-standing runs measured 56.3 / 55.7 / 56.5 mm
-(robot / human / ee; 6040: 58.2 / 57.5 / 57.9; 5180: 53.1 / 55.8 / 54.6; 4295: 57.7 / 56.4 / 58.1; 3762: 51.9 / 51.1 / 50.7, the
+6460 of loco_v6) the free-standing runs measured 55.1 / 56.0 / 55.8 mm
+(robot / human / ee; 6170: 56.3 / 55.7 / 56.5; 6040: 58.2 / 57.5 / 57.9; 5180: 53.1 / 55.8 / 54.6; 4295: 57.7 / 56.4 / 58.1; 3762: 51.9 / 51.1 / 50.7, the
 same to the last digit in three repeats beside a training run); the bound,
 70 mm, leaves room for a busier machine, where a late reference window can
 change a tick (``docs/parity.md``: up to 9 % apart from the training env
