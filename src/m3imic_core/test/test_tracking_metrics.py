@@ -98,7 +98,10 @@ def test_failures_equal_the_training_terminations():
     assert set(theirs) <= set(ours)
     for k, v in theirs.items():
         assert torch.equal(v, ours[k]), k
-    assert tm.FailureThresholds() == tm.FailureThresholds(**vars(terms.TerminationConfig()))
+    # the method's thresholds are one set; the training-only drift test is off by default
+    method = {k: v for k, v in vars(terms.TerminationConfig()).items() if k != "anchor_drift"}
+    assert tm.FailureThresholds() == tm.FailureThresholds(**method)
+    assert terms.TerminationConfig().anchor_drift == 0.0
 
 
 def test_episode_accumulator_stops_the_means_at_the_first_failure():

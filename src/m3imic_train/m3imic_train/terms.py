@@ -160,6 +160,11 @@ class TerminationConfig:
     anchor_height: float = 0.25  # m
     gravity_z: float = 0.8  # error of projected-gravity z
     end_effector_height: float = 0.25  # m, feet and wrists
+    #: horizontal distance (m) of the robot's pelvis from the reference's, world frame; 0 = off.
+    #: Not in the method's list: a robot that shuffles in place while the reference walks away
+    #: loses nothing else (body targets are re-anchored to its own xy). ASAP's HumanoidVerse has
+    #: the same kind of test ("motion far"); docs/training.md "The drift termination".
+    anchor_drift: float = 0.0
 
 
 def terminations(s: TrackingState, cfg: TerminationConfig) -> dict[str, torch.Tensor]:
@@ -170,4 +175,8 @@ def terminations(s: TrackingState, cfg: TerminationConfig) -> dict[str, torch.Te
     tilt = (g_ref - g_rob).abs() > cfg.gravity_z
     ee_h = (s.ref_body_pos_rel[:, TERMINATION_IDX, 2] - s.body_pos[:, TERMINATION_IDX, 2]).abs()
     ee = (ee_h > cfg.end_effector_height).any(-1)
-    return {"anchor_height": anchor_h, "orientation": tilt, "end_effector_height": ee}
+    out = {"anchor_height": anchor_h, "orientation": tilt, "end_effector_height": ee}
+    if cfg.anchor_drift > 0.0:
+        drift = torch.linalg.norm(s.ref_body_pos[:, ANCHOR, :2] - s.body_pos[:, ANCHOR, :2], dim=-1)
+        out["anchor_drift"] = drift > cfg.anchor_drift
+    return out

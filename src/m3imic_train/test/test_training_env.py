@@ -133,6 +133,18 @@ def test_terminations():
     assert out["anchor_height"].tolist() == [True, False]
 
 
+def test_anchor_drift_termination_sees_a_robot_left_behind():
+    s = _perfect_state(3)
+    s.body_pos = s.body_pos.clone()
+    s.body_pos[0, :, 0] -= 0.6  # 0.6 m behind: re-anchoring hides it from every other test
+    s.body_pos[1, :, 1] += 0.3  # 0.3 m aside: within the limit
+    s.reanchor()
+    assert "anchor_drift" not in terms.terminations(s, terms.TerminationConfig())  # off by default
+    out = terms.terminations(s, terms.TerminationConfig(anchor_drift=0.5))
+    assert out["anchor_drift"].tolist() == [True, False, False]
+    assert not out["anchor_height"].any() and not out["end_effector_height"].any()
+
+
 def test_curriculum_probabilities():
     c = FailureCurriculum(100, CurriculumConfig(anneal_steps=1000))
     torch.testing.assert_close(c.probabilities(), torch.full((100,), 0.01))
