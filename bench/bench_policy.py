@@ -146,8 +146,13 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
     computes: list[float] = []
 
     walls: list[float] = []
+    from m3imic_controller import thread_stats
+
+    sched: list[tuple[int, ...]] = []
+    counters = thread_stats.ThreadCounters()
 
     def tick() -> None:
+        sched.append(counters.sample())
         t = time.perf_counter()
         walls.append(t)
         stamps.append(node.get_clock().now().nanoseconds * 1e-9)
@@ -158,7 +163,7 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
     while time.monotonic() - t0 < duration:
         rclpy.spin_once(node, timeout_sec=0.1)
     np.savez(out, compute=np.array(computes), period=np.diff(np.array(stamps)), state=np.array(["TRACKING"] * len(stamps)),
-             wall=np.array(walls))
+             wall=np.array(walls), sched=np.array(sched, dtype=np.int64))
     node.destroy_node()
     rclpy.try_shutdown()
 
@@ -244,6 +249,12 @@ def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
         total = steal.steal_between(np.array([w[track][0]]), np.array([w[track][-1]]))[0] if track.any() else np.nan
         row["steal"] = {"missed_with_steal": int(np.sum(st > 0)), "missed_wall": int(late.size),
                         "seconds_total": float(total)}  # fmt: skip
+        if "sched" in d.files and len(d["sched"]) == len(w):
+            # the executor thread's own account of each late period (m3imic_controller.thread_stats)
+            from m3imic_controller import thread_stats
+
+            row["late_periods"] = [{"period_ms": 1e3 * float(w[k + 1] - w[k]), "steal_ms": 1e3 * float(x), **e}
+                                   for k, x, e in zip(late, st, thread_stats.explain_periods(d["sched"], late, late + 1))]  # fmt: skip
     if "dropped_references" in d.files:
         row["dropped_references"] = int(d["dropped_references"])
     if "prewarm" in d.files and d["prewarm"].size and "wall" in d.files and track.any():
@@ -363,6 +374,12 @@ def main() -> int:
             st = r["steal"]
             print(f"{'':<16}{st['missed_with_steal']} of {st['missed_wall']} late periods saw hypervisor steal "
                   f"({1e3 * st['seconds_total']:.0f} ms of steal in the run)")
+        for lp in r.get("late_periods", []):
+            asleep = lp["period_ms"] - lp["ran_ms"] - lp["waited_ms"]
+            print(f"{'':<16}late {lp['period_ms']:.0f} ms: ran {lp['ran_ms']:.1f}, waited for a CPU "
+                  f"{lp['waited_ms']:.1f}, asleep {asleep:.1f} ms; switches {lp['voluntary']} voluntary / "
+                  f"{lp['involuntary']} involuntary; faults {lp['minor_faults']} / {lp['major_faults']} major; "
+                  f"steal {lp['steal_ms']:.0f} ms")  # fmt: skip
         if "prewarm_lead_ms" in r:
             pl = r["prewarm_lead_ms"]
             print(f"{'':<16}prewarm started {pl['p50']:.2f} ms (p50; p1 {pl['p1']:.2f}) before the tick, {pl['n']} ticks")

@@ -37,6 +37,7 @@ from m3imic_msgs.msg import EndEffectorReference, HumanPoseReference, JointComma
 from m3imic_msgs.srv import SetModality
 
 from m3imic_controller import reference_inputs as ri
+from m3imic_controller import thread_stats
 from m3imic_controller.controller import ControllerConfig, PolicyController
 from m3imic_controller.policy_runner import BACKENDS, PolicyRunner, resolve_policy_path
 from m3imic_controller.safety import SafetyLimits
@@ -254,6 +255,8 @@ class PolicyNode(Node):
         self._log_wall: list[float] = []
         self._log_state: list[str] = []
         self._log_prewarm: list[float] = []  # perf_counter at each prewarm that ran the network
+        self._log_sched: list[tuple[int, ...]] = []  # the executor thread's counters at each tick
+        self._thread_counters = thread_stats.ThreadCounters()
 
         self.timer = self.create_timer(self.period, self.on_tick)  # node clock: wall or /clock
         # prewarm: a second timer of the same period on the same clock, phased prewarm_lead before the
@@ -484,6 +487,8 @@ class PolicyNode(Node):
             self._run_held_tick()
 
     def _tick(self) -> None:
+        if self.timing_log:  # before t0: not part of the measured compute
+            self._log_sched.append(self._thread_counters.sample())
         t0 = time.perf_counter()
         now = self.now()
         res = self.ctl.tick(now)
@@ -630,6 +635,8 @@ class PolicyNode(Node):
             np.savez(self.timing_log, compute=np.array(self._log_compute), period=np.array(self._log_period),
                      wall=np.array(self._log_wall), state=np.array(self._log_state), modality=self.ctl.modality,
                      prewarm=np.array(self._log_prewarm),
+                     sched=np.array(self._log_sched, dtype=np.int64).reshape(-1, len(thread_stats.FIELDS)),
+                     sched_fields=np.array(thread_stats.FIELDS),
                      dropped_references=self.ctl.dropped_references, invalid_inputs=self.ctl.invalid_inputs)  # fmt: skip
 
 
