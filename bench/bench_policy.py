@@ -255,6 +255,20 @@ def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
 
             row["late_periods"] = [{"period_ms": 1e3 * float(w[k + 1] - w[k]), "steal_ms": 1e3 * float(x), **e}
                                    for k, x, e in zip(late, st, thread_stats.explain_periods(d["sched"], late, late + 1))]  # fmt: skip
+    if "sched_end" in d.files and len(d["sched_end"]) == len(track) and track.any():
+        # the slowest 1 % of tracking ticks: was their compute time spent running, or queued for a CPU?
+        from m3imic_controller import thread_stats
+
+        idx = np.nonzero(track)[0]
+        slow = idx[comp[idx] >= np.percentile(comp[idx], 99)]
+        both = np.concatenate([d["sched"], d["sched_end"]])
+        ex = thread_stats.explain_periods(both, slow, slow + len(track))
+        row["slowest_1pct"] = {"ticks": int(slow.size), "compute_ms": float(1e3 * comp[slow].mean()),
+                               "ran_ms": float(np.mean([e["ran_ms"] for e in ex])),
+                               "waited_ms": float(np.mean([e["waited_ms"] for e in ex])),
+                               "involuntary": int(sum(e["involuntary"] for e in ex)),
+                               "voluntary": int(sum(e["voluntary"] for e in ex)),
+                               "minor_faults": int(sum(e["minor_faults"] for e in ex))}  # fmt: skip
     if "dropped_references" in d.files:
         row["dropped_references"] = int(d["dropped_references"])
     if "prewarm" in d.files and d["prewarm"].size and "wall" in d.files and track.any():
@@ -380,6 +394,11 @@ def main() -> int:
                   f"{lp['waited_ms']:.1f}, asleep {asleep:.1f} ms; switches {lp['voluntary']} voluntary / "
                   f"{lp['involuntary']} involuntary; faults {lp['minor_faults']} / {lp['major_faults']} major; "
                   f"steal {lp['steal_ms']:.0f} ms")  # fmt: skip
+        if "slowest_1pct" in r:
+            sl = r["slowest_1pct"]
+            print(f"{'':<16}slowest 1 % ({sl['ticks']} ticks, compute {sl['compute_ms']:.2f} ms mean): ran "
+                  f"{sl['ran_ms']:.2f}, waited for a CPU {sl['waited_ms']:.2f} ms; switches {sl['voluntary']} "
+                  f"voluntary / {sl['involuntary']} involuntary; {sl['minor_faults']} minor faults")  # fmt: skip
         if "prewarm_lead_ms" in r:
             pl = r["prewarm_lead_ms"]
             print(f"{'':<16}prewarm started {pl['p50']:.2f} ms (p50; p1 {pl['p1']:.2f}) before the tick, {pl['n']} ticks")

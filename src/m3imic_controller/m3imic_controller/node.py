@@ -255,7 +255,8 @@ class PolicyNode(Node):
         self._log_wall: list[float] = []
         self._log_state: list[str] = []
         self._log_prewarm: list[float] = []  # perf_counter at each prewarm that ran the network
-        self._log_sched: list[tuple[int, ...]] = []  # the executor thread's counters at each tick
+        self._log_sched: list[tuple[int, ...]] = []  # the executor thread's counters at each tick's start
+        self._log_sched_end: list[tuple[int, ...]] = []  # ... and once its command is out
         self._thread_counters = thread_stats.ThreadCounters()
 
         self.timer = self.create_timer(self.period, self.on_tick)  # node clock: wall or /clock
@@ -497,6 +498,8 @@ class PolicyNode(Node):
         if self._ref_wait > 0:  # lockstep: an instant without a command is ticked again when inputs arrive
             self._unticked = now if res.command is None else None
         compute = time.perf_counter() - t0
+        if self.timing_log:  # and after: what the compute time itself was spent on
+            self._log_sched_end.append(self._thread_counters.sample())
         if self._prewarm_lead > 0 and self._prewarm_timer is None:
             self._schedule_prewarm()  # after the command is out, and outside the measured compute time
         # statistics (node clock periods: wall, or sim time under use_sim_time)
@@ -636,6 +639,7 @@ class PolicyNode(Node):
                      wall=np.array(self._log_wall), state=np.array(self._log_state), modality=self.ctl.modality,
                      prewarm=np.array(self._log_prewarm),
                      sched=np.array(self._log_sched, dtype=np.int64).reshape(-1, len(thread_stats.FIELDS)),
+                     sched_end=np.array(self._log_sched_end, dtype=np.int64).reshape(-1, len(thread_stats.FIELDS)),
                      sched_fields=np.array(thread_stats.FIELDS),
                      dropped_references=self.ctl.dropped_references, invalid_inputs=self.ctl.invalid_inputs)  # fmt: skip
 

@@ -1,12 +1,13 @@
 """Per-thread scheduler counters, for the timing log: where a late tick's time went.
 
 A period of 50 ms instead of 20 can be spent three ways, and the kernel counts each for the
-calling thread: *running* (``run_ns`` of ``/proc/thread-self/schedstat``: Python doing something
-long), *runnable but waiting for a CPU* (``wait_ns``: preempted, by a higher-priority thread, the
-kernel, or the deadline server that guarantees normal tasks CPU time under SCHED_FIFO), or
-*asleep* (neither: the wake-up itself came late). Context switches and page faults come from
-``getrusage(RUSAGE_THREAD)``. Time the hypervisor takes the virtual CPU away (steal) shows as
-none of these. About 1.5 µs a sample; Linux only (elsewhere every sample is -1).
+calling thread: *running* (``run_ns``, the thread's CPU time: Python doing something long),
+*runnable but waiting for a CPU* (``wait_ns``, the run delay of ``/proc/thread-self/schedstat``:
+preempted by a higher-priority thread, by the kernel, or by the deadline server that guarantees
+normal tasks some CPU under SCHED_FIFO), or *asleep* (neither: the wake-up itself came late).
+Context switches and page faults come from ``getrusage(RUSAGE_THREAD)``. Time the hypervisor
+takes the virtual CPU away (steal) is none of these where the kernel accounts steal, and counts
+as running where it does not. About 1.5 µs a sample; Linux only (elsewhere ``wait_ns`` is -1).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import os
 import resource
 import threading
+import time
 
 FIELDS = ("run_ns", "wait_ns", "nvcsw", "nivcsw", "minflt", "majflt")
 
@@ -34,12 +36,13 @@ class ThreadCounters:
             except OSError:
                 self._fd = None
             self._tid = tid
-        run = wait = -1
+        wait = -1
         if self._fd is not None:
             try:
-                run, wait, _ = (int(v) for v in os.pread(self._fd, 128, 0).split())
-            except (OSError, ValueError):
+                wait = int(os.pread(self._fd, 128, 0).split()[1])
+            except (OSError, ValueError, IndexError):
                 pass
+        run = time.thread_time_ns()  # exact; schedstat's run time is brought up to date only at switches
         r = resource.getrusage(getattr(resource, "RUSAGE_THREAD", resource.RUSAGE_SELF))
         return (run, wait, r.ru_nvcsw, r.ru_nivcsw, r.ru_minflt, r.ru_majflt)
 
