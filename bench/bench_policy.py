@@ -263,6 +263,10 @@ def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
         slow = idx[comp[idx] >= np.percentile(comp[idx], 99)]
         both = np.concatenate([d["sched"], d["sched_end"]])
         ex = thread_stats.explain_periods(both, slow, slow + len(track))
+        # CPU the executor thread spent outside the ticks (state and reference callbacks, prewarm, the
+        # executor's own wait / dispatch loop), per 20 ms period
+        pair = idx[:-1][np.diff(idx) == 1]
+        row["between_ticks_cpu_ms"] = float(np.median(1e-6 * (d["sched"][pair + 1, 0] - d["sched_end"][pair, 0])))
         row["slowest_1pct"] = {"ticks": int(slow.size), "compute_ms": float(1e3 * comp[slow].mean()),
                                "ran_ms": float(np.mean([e["ran_ms"] for e in ex])),
                                "waited_ms": float(np.mean([e["waited_ms"] for e in ex])),
@@ -394,6 +398,8 @@ def main() -> int:
                   f"{lp['waited_ms']:.1f}, asleep {asleep:.1f} ms; switches {lp['voluntary']} voluntary / "
                   f"{lp['involuntary']} involuntary; faults {lp['minor_faults']} / {lp['major_faults']} major; "
                   f"steal {lp['steal_ms']:.0f} ms")  # fmt: skip
+        if "between_ticks_cpu_ms" in r:
+            print(f"{'':<16}executor thread CPU between ticks: {r['between_ticks_cpu_ms']:.2f} ms per period (median)")
         if "slowest_1pct" in r:
             sl = r["slowest_1pct"]
             print(f"{'':<16}slowest 1 % ({sl['ticks']} ticks, compute {sl['compute_ms']:.2f} ms mean): ran "

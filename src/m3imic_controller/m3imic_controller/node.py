@@ -25,7 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
@@ -74,6 +74,8 @@ def _int(desc: str, lo: int, hi: int) -> ParameterDescriptor:
 
 
 #: name -> (default, descriptor); declared up front, range-checked by rclpy
+EXECUTORS = ("single_threaded", "events")  #: values of the executor parameter
+
 PARAMETERS = {
     "policy": ("", ParameterDescriptor(description="policy artifact (.pt from m3imic-export); '' = m3imic_core default", read_only=True)),
     "modality": ("robot", ParameterDescriptor(description="active reference modality: robot, human or ee (switch: /policy/set_modality)")),
@@ -130,6 +132,10 @@ PARAMETERS = {
         "wall clock only: this long before each tick, run the tick's network work on the newest inputs and "
         "discard it, so that the tick runs with warm caches (same commands; costs one more forward pass "
         "per period) [s]; 0 = off", 0.0, 0.015)),
+    "executor": ("single_threaded", ParameterDescriptor(
+        description="the executor that runs the node: 'single_threaded' (rclpy's, in Python) or 'events' "
+                    "(rclpy.experimental.EventsExecutor: its wait and dispatch loop in C++, for the 400 state "
+                    "messages a second that arrive between ticks)", read_only=True)),
     "trace_observations": (True, ParameterDescriptor(description="run traced recordings of the observation functions (same numbers, faster)", read_only=True)),
     "timing_log": ("", ParameterDescriptor(description="write per-tick timings (npz) here on exit; '' = off (benchmark)", read_only=True)),
 }
@@ -194,6 +200,8 @@ class PolicyNode(Node):
         if p["gil_switch_interval"] > 0:
             sys.setswitchinterval(p["gil_switch_interval"])
         path = resolve_policy_path(p["policy"])  # raises ArtifactError with how-to when no default exists
+        if p["executor"] not in EXECUTORS:
+            raise ValueError(f"parameter executor={p['executor']!r}: one of {', '.join(EXECUTORS)}")
         if p["inference_backend"] not in BACKENDS:
             raise ValueError(f"parameter inference_backend={p['inference_backend']!r}: one of {', '.join(BACKENDS)}")
         self.runner = PolicyRunner.load(path, num_threads=p["torch_threads"], backend=p["inference_backend"])
@@ -616,7 +624,8 @@ class PolicyNode(Node):
             "policy": self.runner.source, "inference_backend": self.runner.backend,
             "last_problem": self.ctl.last_problem or "none",
             "prewarms": str(self.prewarms), "prewarm_rephases": str(self.prewarm_rephases),
-            "reference_thread": str(self._ref_queue is not None), "gil_switch_interval": f"{sys.getswitchinterval():.6f}",
+            "reference_thread": str(self._ref_queue is not None), "executor": self.get_parameter("executor").value,
+            "gil_switch_interval": f"{sys.getswitchinterval():.6f}",
         }  # fmt: skip
         d.values = [KeyValue(key=k, value=v) for k, v in kv.items()]
         arr = DiagnosticArray(status=[d])
@@ -644,6 +653,15 @@ class PolicyNode(Node):
                      dropped_references=self.ctl.dropped_references, invalid_inputs=self.ctl.invalid_inputs)  # fmt: skip
 
 
+def make_executor(kind: str):
+    """The executor named by the ``executor`` parameter (validated at start-up)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def main(args: list[str] | None = None) -> int:
     rclpy.init(args=args)
     node = None
@@ -659,7 +677,14 @@ def main(args: list[str] | None = None) -> int:
         # would otherwise stall a tick now and then.
         gc.collect()
         gc.freeze()
-        rclpy.spin(node)
+        executor = make_executor(node.get_parameter("executor").value)
+        executor.add_node(node)
+        # spin_once in a loop, not spin(): rclpy 7.1's EventsExecutor.spin() stopped dispatching this
+        # node's timers within a second (its spin_once does not); the same loop for both executors
+        # (the EventsExecutor starts its timer thread on its first spin, from this thread: under
+        # realtime_priority it inherits this thread's SCHED_FIFO priority)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -174,11 +174,13 @@ def test_mismatching_artifact_is_refused_at_start_naming_what_differs(start_node
     assert "robot.kp[3]" in log and "robot.joint_names[0]" in log and "robot.joint_names[6]" in log
 
 
-def test_states_tracking_stale_estop_and_malformed_references(ros_graph, start_node, artifact_path):
-    """Fake /joint_states + /imu at 100 Hz (wall clock), references published by the test."""
+@pytest.mark.parametrize("executor", ["single_threaded", "events"])
+def test_states_tracking_stale_estop_and_malformed_references(ros_graph, start_node, artifact_path, executor):
+    """Fake /joint_states + /imu at 100 Hz (wall clock), references published by the test; under rclpy's
+    Python executor and under the C++ EventsExecutor (its timers, services and latched topic alike)."""
     rig = Rig(ros_graph)
     start_node(PKG, EXE, parameters={
-        "policy": str(artifact_path), "modality": "robot", "ramp_duration": 0.5,
+        "policy": str(artifact_path), "modality": "robot", "ramp_duration": 0.5, "executor": executor,
         # a loaded 2-core CI machine: generous timeouts, the logic is the same
         "reference_timeout": 0.5, "state_timeout": 1.0,
     })  # fmt: skip
@@ -280,7 +282,9 @@ def test_prewarm_runs_the_network_before_each_tracking_tick(ros_graph, start_nod
     {},  # the default: encode + act in the tick, one executor thread
     # encoder on the reference worker, beside the tick, with the short interpreter switch interval that goes with it
     {"encode_on_arrival": True, "reference_thread": True, "gil_switch_interval": 0.0001},
-], ids=["in_tick", "on_arrival_thread"])  # fmt: skip
+    # and all of config/realtime.yaml that applies on the sim clock: the C++ events executor too
+    {"encode_on_arrival": True, "reference_thread": True, "gil_switch_interval": 0.0001, "executor": "events"},
+], ids=["in_tick", "on_arrival_thread", "events_executor"])  # fmt: skip
 def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, switch_artifact_path, encoding):
     """Against the sim node in lockstep with the base held; with the encoder in the tick, and on the
     reference worker thread (whose store releases the held lockstep ticks). That both give forward's
