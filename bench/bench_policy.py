@@ -223,6 +223,9 @@ def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
     comp = d["compute"]
     per = d["period"]
     track = state == "TRACKING"
+    # per-tick counters, cut to the ticks that were logged whole (a stop can land inside a tick)
+    sched = d["sched"][: len(track)] if "sched" in d.files else None
+    sched_end = d["sched_end"][: len(track)] if "sched_end" in d.files else None
     c = comp[track] * 1e3
     # period i is the time from tick i to tick i+1: keep those that end in TRACKING
     p = per[track[1:]] if len(per) == len(track) - 1 else per
@@ -249,24 +252,24 @@ def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
         total = steal.steal_between(np.array([w[track][0]]), np.array([w[track][-1]]))[0] if track.any() else np.nan
         row["steal"] = {"missed_with_steal": int(np.sum(st > 0)), "missed_wall": int(late.size),
                         "seconds_total": float(total)}  # fmt: skip
-        if "sched" in d.files and len(d["sched"]) == len(w):
+        if sched is not None and len(sched) == len(w):
             # the executor thread's own account of each late period (m3imic_controller.thread_stats)
             from m3imic_controller import thread_stats
 
             row["late_periods"] = [{"period_ms": 1e3 * float(w[k + 1] - w[k]), "steal_ms": 1e3 * float(x), **e}
-                                   for k, x, e in zip(late, st, thread_stats.explain_periods(d["sched"], late, late + 1))]  # fmt: skip
-    if "sched_end" in d.files and len(d["sched_end"]) == len(track) and track.any():
+                                   for k, x, e in zip(late, st, thread_stats.explain_periods(sched, late, late + 1))]  # fmt: skip
+    if sched is not None and sched_end is not None and len(sched) == len(sched_end) == len(track) and track.any():
         # the slowest 1 % of tracking ticks: was their compute time spent running, or queued for a CPU?
         from m3imic_controller import thread_stats
 
         idx = np.nonzero(track)[0]
         slow = idx[comp[idx] >= np.percentile(comp[idx], 99)]
-        both = np.concatenate([d["sched"], d["sched_end"]])
+        both = np.concatenate([sched, sched_end])
         ex = thread_stats.explain_periods(both, slow, slow + len(track))
         # CPU the executor thread spent outside the ticks (state and reference callbacks, prewarm, the
         # executor's own wait / dispatch loop), per 20 ms period
         pair = idx[:-1][np.diff(idx) == 1]
-        row["between_ticks_cpu_ms"] = float(np.median(1e-6 * (d["sched"][pair + 1, 0] - d["sched_end"][pair, 0])))
+        row["between_ticks_cpu_ms"] = float(np.median(1e-6 * (sched[pair + 1, 0] - sched_end[pair, 0])))
         row["slowest_1pct"] = {"ticks": int(slow.size), "compute_ms": float(1e3 * comp[slow].mean()),
                                "ran_ms": float(np.mean([e["ran_ms"] for e in ex])),
                                "waited_ms": float(np.mean([e["waited_ms"] for e in ex])),

@@ -496,8 +496,7 @@ class PolicyNode(Node):
             self._run_held_tick()
 
     def _tick(self) -> None:
-        if self.timing_log:  # before t0: not part of the measured compute
-            self._log_sched.append(self._thread_counters.sample())
+        c0 = self._thread_counters.sample() if self.timing_log else None  # before t0: not in the compute time
         t0 = time.perf_counter()
         now = self.now()
         res = self.ctl.tick(now)
@@ -507,6 +506,7 @@ class PolicyNode(Node):
             self._unticked = now if res.command is None else None
         compute = time.perf_counter() - t0
         if self.timing_log:  # and after: what the compute time itself was spent on
+            self._log_sched.append(c0)
             self._log_sched_end.append(self._thread_counters.sample())
         if self._prewarm_lead > 0 and self._prewarm_timer is None:
             self._schedule_prewarm()  # after the command is out, and outside the measured compute time
