@@ -274,6 +274,10 @@ class PolicyNode(Node):
         if self._prewarm_lead > 0 and self.get_parameter("use_sim_time").value:
             self.get_logger().warn("prewarm_lead is for the wall clock; ignored under use_sim_time")
             self._prewarm_lead = 0.0
+        if self._prewarm_lead > 0 and p["executor"] == "events":
+            self.get_logger().warn(
+                "executor 'events' with prewarm_lead: measured to run the tick twice, 1 ms apart, and then skip "
+                "a period, 4-18 times in 150 s (README 'Benchmark'); use one of the two")
         self._prewarm_timer = None
         self.prewarms = 0
         self.prewarm_rephases = 0
