@@ -73,9 +73,9 @@ def _int(desc: str, lo: int, hi: int) -> ParameterDescriptor:
                                integer_range=[IntegerRange(from_value=lo, to_value=hi, step=1)])  # fmt: skip
 
 
-#: name -> (default, descriptor); declared up front, range-checked by rclpy
 EXECUTORS = ("single_threaded", "events")  #: values of the executor parameter
 
+#: name -> (default, descriptor); declared up front, range-checked by rclpy
 PARAMETERS = {
     "policy": ("", ParameterDescriptor(description="policy artifact (.pt from m3imic-export); '' = m3imic_core default", read_only=True)),
     "modality": ("robot", ParameterDescriptor(description="active reference modality: robot, human or ee (switch: /policy/set_modality)")),
