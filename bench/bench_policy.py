@@ -137,6 +137,8 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
 
+    from m3imic_controller import thread_stats
+
     rclpy.init()
     node = rclpy.create_node("bench_bare_timer")
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -146,8 +148,6 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
     computes: list[float] = []
 
     walls: list[float] = []
-    from m3imic_controller import thread_stats
-
     sched: list[tuple[int, ...]] = []
     counters = thread_stats.ThreadCounters()
 
@@ -218,6 +218,8 @@ class StealSampler:
 
 # ---------------------------------------------------------------- analysis
 def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
+    from m3imic_controller import thread_stats
+
     d = np.load(path)
     state = d["state"]
     comp = d["compute"]
@@ -254,14 +256,10 @@ def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
                         "seconds_total": float(total)}  # fmt: skip
         if sched is not None and len(sched) == len(w):
             # the executor thread's own account of each late period (m3imic_controller.thread_stats)
-            from m3imic_controller import thread_stats
-
             row["late_periods"] = [{"period_ms": 1e3 * float(w[k + 1] - w[k]), "steal_ms": 1e3 * float(x), **e}
                                    for k, x, e in zip(late, st, thread_stats.explain_periods(sched, late, late + 1))]  # fmt: skip
     if sched is not None and sched_end is not None and len(sched) == len(sched_end) == len(track) and track.any():
         # the slowest 1 % of tracking ticks: was their compute time spent running, or queued for a CPU?
-        from m3imic_controller import thread_stats
-
         idx = np.nonzero(track)[0]
         slow = idx[comp[idx] >= np.percentile(comp[idx], 99)]
         both = np.concatenate([sched, sched_end])

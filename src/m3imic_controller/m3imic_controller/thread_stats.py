@@ -17,6 +17,8 @@ import resource
 import threading
 import time
 
+import numpy as np
+
 FIELDS = ("run_ns", "wait_ns", "nvcsw", "nivcsw", "minflt", "majflt")
 
 
@@ -55,8 +57,6 @@ class ThreadCounters:
 def explain_periods(counters, starts, ends) -> list[dict[str, float]]:
     """For periods from sample ``starts[k]`` to sample ``ends[k]`` of an (n, 6) counter array: ms
     running, ms waiting for a CPU, and the switches and faults in between."""
-    import numpy as np
-
     c = np.asarray(counters, dtype=np.int64)
     d = c[np.asarray(ends)] - c[np.asarray(starts)]
     return [{"ran_ms": float(r[0]) * 1e-6, "waited_ms": float(r[1]) * 1e-6, "voluntary": int(r[2]), "involuntary": int(r[3]),
