@@ -6,7 +6,8 @@
 policy_node:
   ros__parameters:
     realtime_priority: 50        # SCHED_FIFO for the executor thread; middleware threads one below
-    prewarm_lead: 0.003          # s: run the tick's network on the newest inputs 3 ms early (warm caches)
+    prewarm_lead: 0.006          # s: the first robot state 1-6 ms before a tick runs its network early (warm
+                                 #    caches); at least the state period + 1 ms (here 200 Hz: 5 + 1 ms)
     encode_on_arrival: true      # encode each reference window when it arrives, not in the tick
     reference_thread: true       # ... on a worker thread beside the tick (FIFO one below the executor)
     gil_switch_interval: 0.0001  # s: a due tick waits at most this long for the worker to yield Python

@@ -129,9 +129,10 @@ PARAMETERS = {
         "reference_thread, a tick that wakes while the worker holds the interpreter waits up to this long "
         "for it", 0.0, 0.01)),
     "prewarm_lead": (0.0, _float(
-        "wall clock only: this long before each tick, run the tick's network work on the newest inputs and "
-        "discard it, so that the tick runs with warm caches (same commands; costs one more forward pass "
-        "per period) [s]; 0 = off", 0.0, 0.015)),
+        "wall clock only: the first robot-state message that arrives at most this long (and at least "
+        "PREWARM_MARGIN = 1 ms) before a tick runs the tick's network work on the newest inputs and discards "
+        "it, so that the tick runs with warm caches (same commands; costs one more forward pass per period). "
+        "At least the state stream's period + 1 ms catches every period [s]; 0 = off", 0.0, 0.015)),
     "executor": ("single_threaded", ParameterDescriptor(
         description="the executor that runs the node: 'single_threaded' (rclpy's, in Python) or 'events' "
                     "(rclpy.experimental.EventsExecutor: its wait and dispatch loop in C++, for the 400 state "
@@ -139,6 +140,11 @@ PARAMETERS = {
     "trace_observations": (True, ParameterDescriptor(description="run traced recordings of the observation functions (same numbers, faster)", read_only=True)),
     "timing_log": ("", ParameterDescriptor(description="write per-tick timings (npz) here on exit; '' = off (benchmark)", read_only=True)),
 }
+
+
+PREWARM_MARGIN = 0.001
+"""[s] a prewarm starts no later than this before the tick's due time: it runs about a millisecond on
+cold caches, and one started later would delay the tick it warms."""
 
 
 def _locked(method):
@@ -268,19 +274,20 @@ class PolicyNode(Node):
         self._thread_counters = thread_stats.ThreadCounters()
 
         self.timer = self.create_timer(self.period, self.on_tick)  # node clock: wall or /clock
-        # prewarm: a second timer of the same period on the same clock, phased prewarm_lead before the
-        # tick timer (set up by the first tick, from the tick timer's own next due time)
+        # prewarm: run from the robot-state callback nearest before a tick (see _prewarm_from_input), not
+        # from a timer of its own: a second timer re-phases against the tick timer (and under the events
+        # executor bunched the tick timer's calls: two ticks 1 ms apart, then a skipped period)
         self._prewarm_lead = p["prewarm_lead"]
         if self._prewarm_lead > 0 and self.get_parameter("use_sim_time").value:
             self.get_logger().warn("prewarm_lead is for the wall clock; ignored under use_sim_time")
             self._prewarm_lead = 0.0
-        if self._prewarm_lead > 0 and p["executor"] == "events":
-            self.get_logger().warn(
-                "executor 'events' with prewarm_lead: measured to run the tick twice, 1 ms apart, and then skip "
-                "a period, 4-18 times in 150 s (README 'Benchmark'); use one of the two")
-        self._prewarm_timer = None
+        if 0 < self._prewarm_lead <= PREWARM_MARGIN:
+            self.get_logger().warn(f"prewarm_lead {self._prewarm_lead} s is within the {PREWARM_MARGIN} s margin "
+                                   "before a tick in which no prewarm starts: it never runs")
+        self._prewarm_window_ns = (int(PREWARM_MARGIN * 1e9), int(self._prewarm_lead * 1e9))
+        self._prewarmed_tick = -1  # self.ticks when the last prewarm ran: one per period
         self.prewarms = 0
-        self.prewarm_rephases = 0
+        self.prewarm_misses = 0  # tracking ticks that no prewarm preceded (no state message in the window)
         # status and diagnostics are for people and monitors: wall-clock rates even under sim time
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["status_rate"], self.publish_status, clock=self._steady)
@@ -349,6 +356,8 @@ class PolicyNode(Node):
         if err:
             self.warn(f"dropped: {err}")
         self._tick_unticked_instant()
+        if self._prewarm_lead > 0:
+            self._prewarm_from_input()
 
     @_locked
     def on_imu(self, msg: Imu) -> None:
@@ -512,8 +521,8 @@ class PolicyNode(Node):
         if self.timing_log:  # and after: what the compute time itself was spent on
             self._log_sched.append(c0)
             self._log_sched_end.append(self._thread_counters.sample())
-        if self._prewarm_lead > 0 and self._prewarm_timer is None:
-            self._schedule_prewarm()  # after the command is out, and outside the measured compute time
+        if self._prewarm_lead > 0 and res.state is State.TRACKING and self._prewarmed_tick != self.ticks:
+            self.prewarm_misses += 1
         # statistics (node clock periods: wall, or sim time under use_sim_time)
         if self._last_tick is not None:
             dt = now - self._last_tick
@@ -541,35 +550,20 @@ class PolicyNode(Node):
         if self.ctl.sm.refusals and self.ctl.sm.state is State.STANDBY and "refused" in self.ctl.sm.reason:
             self.warn(self.ctl.sm.reason)
 
-    def _schedule_prewarm(self) -> None:
-        """A one-shot due ``prewarm_lead`` before the next tick, which then starts the periodic prewarm
-        timer: both timers count periods from their start on the same clock, so the lead stays fixed."""
-        lead_ns = int(self._prewarm_lead * 1e9)
-        first = max(self.timer.time_until_next_call() - lead_ns, 0)
-
-        def start() -> None:
-            once.cancel()
-            self.destroy_timer(once)
-            self._prewarm_timer = self.create_timer(self.period, self._prewarm)
-            self._prewarm()
-
-        once = self.create_timer(first * 1e-9, start)
-        self._prewarm_timer = once
-
-    @_locked
-    def _prewarm(self) -> None:
-        t0 = time.perf_counter()
-        # A late start (the first ticks run cold: the one-shot can fire many ms late) leaves this timer
-        # off its phase for good, as timers keep the phase they started with: drop it, and the next tick
-        # schedules it again. Warming 10 ms early warms little; 1 ms late would delay the tick.
-        due = self.timer.time_until_next_call()
-        if due is not None and abs(due * 1e-9 - self._prewarm_lead) > max(0.001, 0.25 * self._prewarm_lead):
-            self._prewarm_timer.cancel()
-            self.destroy_timer(self._prewarm_timer)
-            self._prewarm_timer = None
-            self.prewarm_rephases += 1
+    def _prewarm_from_input(self) -> None:
+        """Prewarm once per period, from the first robot state that arrives in the window
+        (PREWARM_MARGIN, prewarm_lead] before the tick timer's next due time. The state stream comes
+        every few ms anyway, so this needs no timer of its own, and the prewarm runs on the state the
+        tick will most likely use."""
+        if self._prewarmed_tick == self.ticks:
             return
+        due = self.timer.time_until_next_call()
+        lo, hi = self._prewarm_window_ns
+        if due is None or not lo < due <= hi:
+            return
+        t0 = time.perf_counter()
         if self.ctl.prewarm(self.now()):
+            self._prewarmed_tick = self.ticks
             self.prewarms += 1
             if self.timing_log:
                 self._log_prewarm.append(t0)
@@ -627,7 +621,7 @@ class PolicyNode(Node):
             "drop_reasons": ", ".join(f"{k}={v}" for k, v in sorted(self.ctl.drop_reasons.items())) or "none",
             "policy": self.runner.source, "inference_backend": self.runner.backend,
             "last_problem": self.ctl.last_problem or "none",
-            "prewarms": str(self.prewarms), "prewarm_rephases": str(self.prewarm_rephases),
+            "prewarms": str(self.prewarms), "prewarm_misses": str(self.prewarm_misses),
             "reference_thread": str(self._ref_queue is not None), "executor": self.get_parameter("executor").value,
             "gil_switch_interval": f"{sys.getswitchinterval():.6f}",
         }  # fmt: skip

@@ -250,8 +250,9 @@ def test_states_tracking_stale_estop_and_malformed_references(ros_graph, start_n
     rig.wait_state("RAMP", 5.0)
 
 
-def test_prewarm_runs_the_network_before_each_tracking_tick(ros_graph, start_node, artifact_path):
-    """prewarm_lead (wall clock): a second timer runs the network shortly before each tick while
+@pytest.mark.parametrize("executor", ["single_threaded", "events"])
+def test_prewarm_runs_the_network_before_each_tracking_tick(ros_graph, start_node, artifact_path, executor):
+    """prewarm_lead (wall clock): the robot-state callback nearest before a tick runs the network while
     tracking; it is counted on /diagnostics, and the node tracks and commands as without it (that the
     commands are the same bit for bit is tested ROS-free, test_controller)."""
     from diagnostic_msgs.msg import DiagnosticArray
@@ -259,21 +260,24 @@ def test_prewarm_runs_the_network_before_each_tracking_tick(ros_graph, start_nod
     def prewarms() -> int:
         msgs = ros_graph.collect(DiagnosticArray, "/diagnostics", 1, 10.0)
         assert msgs, "no /diagnostics"
-        return int({kv.key: kv.value for kv in msgs[0].status[0].values}["prewarms"])
+        kv = {kv.key: kv.value for kv in msgs[0].status[0].values}
+        return int(kv["prewarms"]), int(kv["prewarm_misses"])
 
     rig = Rig(ros_graph)
     start_node(PKG, EXE, parameters={
         "policy": str(artifact_path), "modality": "robot", "ramp_duration": 0.2, "auto_enable": True,
-        "reference_timeout": 0.5, "state_timeout": 1.0, "prewarm_lead": 0.004,
-    })  # fmt: skip
+        "reference_timeout": 0.5, "state_timeout": 1.0, "prewarm_lead": 0.012, "executor": executor,
+    })  # fmt: skip  (the rig's state comes at 100 Hz: a 1-12 ms window holds one message every period)
     rig.wait_state("STANDBY", 60.0)
-    assert prewarms() == 0  # only tracking runs the network
+    assert prewarms() == (0, 0)  # only tracking runs the network
     rig.modalities = {"robot"}
     rig.wait_state("TRACKING", 10.0)
-    n0, first = len(rig.commands), prewarms()
+    n0, (first, first_missed) = len(rig.commands), prewarms()
     ros_graph.spin_for(2.0)
-    # ~100 ticks in 2 s; on a loaded machine a prewarm that fires late re-phases (skips a period)
-    assert prewarms() >= first + 20
+    now, missed = prewarms()
+    # ~100 ticks in 2 s; on a loaded machine a state message may come late, and that period goes unwarmed
+    assert now >= first + 50, (now - first, missed - first_missed)
+    assert missed - first_missed < now - first
     assert rig.status[-1].state == "TRACKING"
     assert len(rig.check_commands(n0)) >= 50
 

@@ -39,14 +39,43 @@ def dummy_observations(batch: int = 1) -> TensorDict:
     )
 
 
-def actor_from_checkpoint(path: str | Path) -> tuple[M3imicActor, dict]:
-    """Rebuild the trained actor (with its autoencoder) from an ``m3imic-train`` checkpoint."""
+def load_checkpoint(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     if "actor_state_dict" not in ckpt:
         raise ValueError(f"{path}: not an m3imic-train checkpoint (no actor_state_dict)")
+    return ckpt
+
+
+def averaged_actor_state(paths: list[Path]) -> dict[str, torch.Tensor]:
+    """The uniform average of several checkpoints' actor weights (and observation-normaliser statistics).
+
+    Successive PPO checkpoints of one run scatter around the policy the run is converging to (here
+    evaluated success swung by 15 points within 200 iterations); their average is a point estimate of
+    it (stochastic weight averaging). Only checkpoints of the same network can be averaged: a tensor
+    that is missing or of another shape is refused with the file that differs. Integer tensors (the
+    normaliser's count) are taken from the last checkpoint."""
+    states = [load_checkpoint(p)["actor_state_dict"] for p in paths]
+    ref = states[-1]
+    for p, st in zip(paths, states):
+        if st.keys() != ref.keys():
+            raise ValueError(f"{p}: actor tensors {sorted(st.keys() ^ ref.keys())} differ from {paths[-1]}")
+        bad = [k for k in ref if st[k].shape != ref[k].shape]
+        if bad:
+            raise ValueError(f"{p}: actor tensor {bad[0]} is {tuple(st[bad[0]].shape)}, "
+                             f"{tuple(ref[bad[0]].shape)} in {paths[-1]}: not the same network")
+    return {k: torch.stack([st[k] for st in states]).mean(0) if t.is_floating_point() else t
+            for k, t in ref.items()}  # fmt: skip
+
+
+def actor_from_checkpoint(path: str | Path, average_with: list[str | Path] = ()) -> tuple[M3imicActor, dict]:
+    """Rebuild the trained actor (with its autoencoder) from an ``m3imic-train`` checkpoint; with
+    ``average_with``, from the average of those checkpoints' weights and this one's (its config and
+    iteration are the ones recorded)."""
+    path = Path(path)
+    ckpt = load_checkpoint(path)
     cfg = TrainConfig.from_dict((ckpt.get("infos") or {}).get("config", {}))
     sizes = NETWORK_SIZES[cfg.network]
     actor = M3imicActor(
@@ -54,11 +83,13 @@ def actor_from_checkpoint(path: str | Path) -> tuple[M3imicActor, dict]:
         hidden_dims=sizes["policy"], ae_hidden=sizes["encoder"], activation="elu", obs_normalization=True,
         distribution_cfg={"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "log"},
     )  # fmt: skip
-    actor.load_state_dict(ckpt["actor_state_dict"])
+    averaged = [Path(p) for p in average_with]
+    actor.load_state_dict(averaged_actor_state([*averaged, path]) if averaged else ckpt["actor_state_dict"])
     actor.eval()
     steps = ((ckpt.get("infos") or {}).get("env") or {}).get("curriculum", {}).get("env_steps")
     return actor, {"checkpoint": str(path), "iteration": int(ckpt.get("iter", -1)), "config": cfg,
-                   "env_steps": None if steps is None else int(steps)}  # fmt: skip
+                   "env_steps": None if steps is None else int(steps),
+                   "averaged": [p.name for p in averaged]}  # fmt: skip
 
 
 def scripted_policy(actor: M3imicActor) -> torch.jit.ScriptModule:
@@ -67,8 +98,8 @@ def scripted_policy(actor: M3imicActor) -> torch.jit.ScriptModule:
         return torch.jit.script(DeployedPolicy(actor).eval())
 
 
-def export(checkpoint: str | Path, out: str | Path) -> dict:
-    actor, info = actor_from_checkpoint(checkpoint)
+def export(checkpoint: str | Path, out: str | Path, average_with: list[str | Path] = ()) -> dict:
+    actor, info = actor_from_checkpoint(checkpoint, average_with)
     cfg: TrainConfig = info["config"]
     provenance = {
         "checkpoint": Path(info["checkpoint"]).name,
@@ -84,6 +115,8 @@ def export(checkpoint: str | Path, out: str | Path) -> dict:
         "exported": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "modalities": list(layout.MODALITIES),
     }
+    if info["averaged"]:
+        provenance["averaged_with"] = info["averaged"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         module = scripted_policy(actor)
@@ -118,6 +151,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-o", "--out", default="policy.pt", help="artifact path (default: policy.pt)")
     ap.add_argument("--warm-start", metavar="PATH",
                     help="also write the float16 weights for `m3imic-train --init-from` here")  # fmt: skip
+    ap.add_argument("--average-with", nargs="+", default=[], metavar="CKPT",
+                    help="export the average of these checkpoints' actor weights and CHECKPOINT's (checkpoints "
+                         "of the same run a few iterations apart; see docs/training.md)")
     a = ap.parse_args(argv)
     ckpt = Path(a.checkpoint)
     if ckpt.is_dir():
@@ -129,11 +165,12 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         ckpt = found
     try:
-        meta = export(ckpt, a.out)
+        meta = export(ckpt, a.out, a.average_with)
     except (FileNotFoundError, ValueError) as e:
         print(f"m3imic-export: {e}", file=sys.stderr)
         return 2
-    print(f"m3imic-export: wrote {a.out} from {ckpt} (iteration {meta['provenance']['iteration']})")
+    avg = f", averaged with {len(a.average_with)} more" if a.average_with else ""
+    print(f"m3imic-export: wrote {a.out} from {ckpt} (iteration {meta['provenance']['iteration']}{avg})")
     if a.warm_start:
         print(f"m3imic-export: wrote warm-start weights {write_warm_start(ckpt, a.warm_start)}")
     return 0

@@ -108,6 +108,23 @@ def test_short_run_resume_and_export(tmp_path):
     assert meta["interface"]["methods"] == ["forward", "encode", "act"]
     env.close()
 
+    # --average-with: the artifact is the mean of the checkpoints' actor weights; other networks are refused
+    assert export.main([str(ck2), "--average-with", str(ck), "-o", str(tmp_path / "avg.pt")]) == 0
+    _, avg_meta = artifact.load_artifact(tmp_path / "avg.pt")
+    assert avg_meta["provenance"]["averaged_with"] == [ck.name] and avg_meta["provenance"]["iteration"] == 2
+    avg_actor, _ = export.actor_from_checkpoint(ck2, [ck])
+    key = "mlp.0.weight"
+    a, b = first["actor_state_dict"][key], second["actor_state_dict"][key]
+    assert not torch.equal(a, b)
+    torch.testing.assert_close(avg_actor.state_dict()[key], (a + b) / 2)
+    other = tmp_path / "other.pt"
+    first["actor_state_dict"][key] = torch.zeros(3, 3)
+    torch.save(first, other)
+    with pytest.raises(ValueError, match=r"other\.pt: actor tensor mlp\.0\.weight is \(3, 3\)"):
+        export.actor_from_checkpoint(ck2, [other])
+    assert export.main([str(ck2), "--average-with", str(tmp_path / "nope.pt"), "-o", str(tmp_path / "x.pt")]) == 2
+    assert not (tmp_path / "x.pt").exists()
+
 
 def test_checkpoint_retention(tmp_path):
     for it in (0, 25, 50, 75, 100, 500, 525):
