@@ -142,6 +142,11 @@ class PolicyController:
         self._mapper = JointStateMapper()
         self._joints: tuple[np.ndarray, np.ndarray, float] | None = None
         self._imu: tuple[np.ndarray, np.ndarray, float] | None = None
+        # per-state results, computed once per robot state (see precompute): the RobotState of the newest
+        # inputs, its fall check, and its proprioception for one reference and last action
+        self._state_cache: tuple[tuple, tuple, RobotState] | None = None
+        self._fall_memo: tuple[RobotState, str] | None = None
+        self._proprio_memo: tuple[RobotState, ri.ReferenceWindow, np.ndarray, object] | None = None
         self.refs: dict[str, ri.ReferenceWindow] = {}
         self._latents: dict[str, tuple[ri.ReferenceWindow, object]] = {}  # modality -> (ref, its latent)
         self.zero = np.zeros(robot.NUM_JOINTS)
@@ -237,11 +242,48 @@ class PolicyController:
         return z
 
     def robot_state(self) -> RobotState | None:
+        """The newest joints and IMU as one state: the same object until either input is replaced (each
+        message stores fresh arrays), so that results computed from it can be kept with it."""
         if self._joints is None or self._imu is None:
             return None
+        c = self._state_cache
+        if c is not None and c[0] is self._joints and c[1] is self._imu:
+            return c[2]
         q, dq, tj = self._joints
         quat, gyro, ti = self._imu
-        return RobotState(q, dq, quat, gyro, tj, ti)
+        st = RobotState(q, dq, quat, gyro, tj, ti)
+        self._state_cache = (self._joints, self._imu, st)
+        return st
+
+    def _fall(self, st: RobotState) -> str:
+        """``safety.fall(st)``, once per state (a pure function of it)."""
+        m = self._fall_memo
+        if m is None or m[0] is not st:
+            m = self._fall_memo = (st, self.safety.fall(st))
+        return m[1]
+
+    def _proprioception(self, st: RobotState, ref: ri.ReferenceWindow):
+        """The actor's proprioception for ``st``, ``ref``'s current root and the last action, once per
+        combination (a pure function of them; ``last_action`` is replaced, never written in place)."""
+        m = self._proprio_memo
+        if m is None or m[0] is not st or m[1] is not ref or m[2] is not self.last_action:
+            m = self._proprio_memo = (st, ref, self.last_action,
+                                      self.obs.proprioception(st, ref.root_quat[0], self.last_action))
+        return m[3]
+
+    def precompute(self, now: float) -> bool:
+        """Compute now, for the newest robot state, what the next tick would compute from it: the fall
+        check and (TRACKING) the proprioception. Called by the node for each state that arrives shortly
+        before a tick; the tick then finds them if no newer state arrived, and its commands are the same
+        bit for bit (both are pure functions of their inputs). Returns whether there was a state."""
+        st = self.robot_state()
+        if st is None or self.sm.state not in (State.STANDBY, State.TRACKING):
+            return False
+        self._fall(st)
+        ref = self.refs.get(self.modality)
+        if self.sm.state is State.TRACKING and ref is not None and self.runner.use_act:
+            self._proprioception(st, ref)
+        return True
 
     def fresh_reference(self, modality: str, now: float) -> ri.ReferenceWindow | None:
         """The newest reference of ``modality`` unless stale — or from the future, which after a
@@ -321,8 +363,7 @@ class PolicyController:
         if ref is None:
             return None
         if self.runner.use_act:
-            proprio = self.obs.proprioception(st, ref.root_quat[0], self.last_action)
-            return self.runner.act(self._latent(ref), proprio)
+            return self.runner.act(self._latent(ref), self._proprioception(st, ref))
         window, proprio = self.obs.build(st, ref, self.last_action)
         return self.runner.infer(window, proprio, modality)
 
@@ -360,6 +401,7 @@ class PolicyController:
         st = self.robot_state()
         if st is None or self.fresh_reference(self.modality, now) is None:
             return False
+        self._fall(st)  # the tick's fall check, kept with the state (see precompute)
         try:
             return self._policy_action(st, self.modality, now) is not None
         except PolicyOutputError:
@@ -383,7 +425,7 @@ class PolicyController:
         fallen = ""
         far = ""
         if state_ok and s in (State.STANDBY, State.TRACKING):
-            fallen = self.safety.fall(st)
+            fallen = self._fall(st)
         if state_ok and s is State.STANDBY and self.sm.enabled and ref is not None:
             far = self.safety.too_far(st, ref)
         return Inputs(

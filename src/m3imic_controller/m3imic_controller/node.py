@@ -131,8 +131,14 @@ PARAMETERS = {
     "prewarm_lead": (0.0, _float(
         "wall clock only: the first robot-state message that arrives at most this long (and at least "
         "PREWARM_MARGIN = 1 ms) before a tick runs the tick's network work on the newest inputs and discards "
-        "it, so that the tick runs with warm caches (same commands; costs one more forward pass per period). "
-        "At least the state stream's period + 1 ms catches every period [s]; 0 = off", 0.0, 0.015)),
+        "it, so that the tick runs with warm caches (same commands; costs one more forward pass per period); "
+        "later ones compute their state's fall check and proprioception for the tick. At least the state "
+        "stream's period + 1 ms catches every period [s]; 0 = off", 0.0, 0.015)),
+    "reference_guard": (0.0, _float(
+        "wall clock, references on the executor thread (no reference_thread): a reference message that "
+        "arrives less than this before a tick is due is handled right after that tick instead, so that "
+        "parsing and (encode_on_arrival) encoding it do not delay the tick, which uses the window before "
+        "it [s]; 0 = off", 0.0, 0.02)),
     "executor": ("single_threaded", ParameterDescriptor(
         description="the executor that runs the node: 'single_threaded' (rclpy's, in Python) or 'events' "
                     "(rclpy.experimental.EventsExecutor: its wait and dispatch loop in C++, for the 400 state "
@@ -145,6 +151,8 @@ PARAMETERS = {
 PREWARM_MARGIN = 0.001
 """[s] a prewarm starts no later than this before the tick's due time: it runs about a millisecond on
 cold caches, and one started later would delay the tick it warms."""
+PRECOMPUTE_MARGIN_NS = 300_000
+"""[ns] nor a precompute (fall check + proprioception, ~0.2 ms) later than this."""
 
 
 def _locked(method):
@@ -274,7 +282,7 @@ class PolicyNode(Node):
         self._thread_counters = thread_stats.ThreadCounters()
 
         self.timer = self.create_timer(self.period, self.on_tick)  # node clock: wall or /clock
-        # prewarm: run from the robot-state callback nearest before a tick (see _prewarm_from_input), not
+        # prewarm: run from the robot-state callback nearest before a tick (see _ahead_of_tick), not
         # from a timer of its own: a second timer re-phases against the tick timer (and under the events
         # executor bunched the tick timer's calls: two ticks 1 ms apart, then a skipped period)
         self._prewarm_lead = p["prewarm_lead"]
@@ -288,6 +296,14 @@ class PolicyNode(Node):
         self._prewarmed_tick = -1  # self.ticks when the last prewarm ran: one per period
         self.prewarms = 0
         self.prewarm_misses = 0  # tracking ticks that no prewarm preceded (no state message in the window)
+        # reference_guard: references that arrive just before a tick wait for it (see on_reference)
+        self._guard_ns = int(p["reference_guard"] * 1e9)
+        if self._guard_ns and (self.get_parameter("use_sim_time").value or p["reference_thread"]):
+            self.get_logger().warn("reference_guard is for the wall clock with references on the executor thread; "
+                                   "ignored under use_sim_time or reference_thread")
+            self._guard_ns = 0
+        self._deferred_refs: deque = deque()
+        self.deferred_references = 0
         # status and diagnostics are for people and monitors: wall-clock rates even under sim time
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["status_rate"], self.publish_status, clock=self._steady)
@@ -357,7 +373,7 @@ class PolicyNode(Node):
             self.warn(f"dropped: {err}")
         self._tick_unticked_instant()
         if self._prewarm_lead > 0:
-            self._prewarm_from_input()
+            self._ahead_of_tick()
 
     @_locked
     def on_imu(self, msg: Imu) -> None:
@@ -366,12 +382,21 @@ class PolicyNode(Node):
         if err:
             self.warn(f"dropped: {err}")
         self._tick_unticked_instant()
+        if self._prewarm_lead > 0:
+            self._ahead_of_tick()
 
     def on_reference(self, modality: str, msg) -> None:
         if self._ref_queue is not None:
             self._ref_queue.put((modality, msg, self.now()))  # to the worker: the executor thread is free at once
+        elif self._guard_ns and self._tick_due_within(self._guard_ns):
+            self._deferred_refs.append((modality, msg, self.now()))  # handled by the tick, once its command is out
+            self.deferred_references += 1
         else:
             self._handle_reference(modality, msg, self.now())
+
+    def _tick_due_within(self, ns: int) -> bool:
+        due = self.timer.time_until_next_call()  # None: the timer is cancelled (shutting down)
+        return due is not None and due < ns
 
     def _reference_worker(self, prio: int) -> None:
         """reference_thread: handle references in arrival order. Under realtime_priority one level below
@@ -549,24 +574,29 @@ class PolicyNode(Node):
         self._seen_transitions = sm.transitions
         if self.ctl.sm.refusals and self.ctl.sm.state is State.STANDBY and "refused" in self.ctl.sm.reason:
             self.warn(self.ctl.sm.reason)
+        while self._deferred_refs:  # reference_guard: what arrived just before this tick, in arrival order
+            self._handle_reference(*self._deferred_refs.popleft())
 
-    def _prewarm_from_input(self) -> None:
-        """Prewarm once per period, from the first robot state that arrives in the window
-        (PREWARM_MARGIN, prewarm_lead] before the tick timer's next due time. The state stream comes
-        every few ms anyway, so this needs no timer of its own, and the prewarm runs on the state the
-        tick will most likely use."""
-        if self._prewarmed_tick == self.ticks:
-            return
+    def _ahead_of_tick(self) -> None:
+        """prewarm_lead: on each robot-state message that arrives within prewarm_lead before the tick
+        timer's next due time, do ahead what the tick would do. The first one (at least PREWARM_MARGIN
+        before) prewarms: the network on the newest inputs, once per period. The later ones (at least
+        PRECOMPUTE_MARGIN before) compute the fall check and proprioception of their state, which the
+        tick uses if no newer state arrives (PolicyController.precompute). The state stream comes every
+        few ms anyway, so this needs no timer of its own."""
         due = self.timer.time_until_next_call()
         lo, hi = self._prewarm_window_ns
-        if due is None or not lo < due <= hi:
+        if due is None or not PRECOMPUTE_MARGIN_NS < due <= hi:
             return
-        t0 = time.perf_counter()
-        if self.ctl.prewarm(self.now()):
-            self._prewarmed_tick = self.ticks
-            self.prewarms += 1
-            if self.timing_log:
-                self._log_prewarm.append(t0)
+        if self._prewarmed_tick != self.ticks and due > lo:
+            t0 = time.perf_counter()
+            if self.ctl.prewarm(self.now()):
+                self._prewarmed_tick = self.ticks
+                self.prewarms += 1
+                if self.timing_log:
+                    self._log_prewarm.append(t0)
+                return
+        self.ctl.precompute(self.now())
 
     def _command_msg(self, cmd, now: float) -> JointCommand:
         return self._cmd_msg.fill(cmd, now)
@@ -622,6 +652,7 @@ class PolicyNode(Node):
             "policy": self.runner.source, "inference_backend": self.runner.backend,
             "last_problem": self.ctl.last_problem or "none",
             "prewarms": str(self.prewarms), "prewarm_misses": str(self.prewarm_misses),
+            "deferred_references": str(self.deferred_references),
             "reference_thread": str(self._ref_queue is not None), "executor": self.get_parameter("executor").value,
             "gil_switch_interval": f"{sys.getswitchinterval():.6f}",
         }  # fmt: skip

@@ -209,6 +209,23 @@ def test_fall_from_imu_tilt_and_estimated_height_damps(runner):
     assert ctl.safety.kin.pelvis_height(st) == pytest.approx(robot.DEFAULT_ROOT_HEIGHT)
 
 
+def test_a_precomputed_fall_check_belongs_to_its_state(runner):
+    """precompute keeps the fall check with the state it was computed for: a tilted state replaced by an
+    upright one before the tick does not damp, and an upright one replaced by a tilted one does."""
+    ctl = make(runner)
+    loop = Loop(ctl).step(60)
+    assert ctl.sm.state is State.STANDBY
+    s = np.sin(0.6)
+    ctl.on_imu((s, 0.0, 0.0, np.cos(0.6)), (0.0, 0.0, 0.0), loop.t)  # rolled 1.2 rad
+    assert ctl.precompute(loop.t) and "tilted" in ctl._fall(ctl.robot_state())
+    loop.step()  # upright again before the tick
+    assert ctl.sm.state is State.STANDBY
+    assert ctl.precompute(loop.t)
+    loop.quat = (s, 0.0, 0.0, np.cos(0.6))
+    loop.step()
+    assert ctl.sm.state is State.DAMPING and "tilted" in ctl.sm.reason
+
+
 def test_non_finite_policy_output_holds_then_damps(runner):
     class Flaky(torch.nn.Module):
         def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
@@ -253,7 +270,7 @@ def test_clock_jump_back_does_not_keep_an_old_reference_fresh(runner):
 def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forward(switch_artifact_path):
     """The same artifact run five ways — forward per tick (the path of artifacts without act), encode + act
     in the tick (encode_on_arrival False, the default), the same with a prewarm before every tick (the
-    node's prewarm_lead), encode on arrival + act per tick, and encode on arrival on a second thread
+    node's prewarm_lead), the same with the per-state work computed ahead (precompute), encode on arrival + act per tick, and encode on arrival on a second thread
     *while the tick runs* (the node's reference_thread: prepare_reference beside the tick,
     store_reference after it) — fed the same moving robot state and moving references of all three
     modalities through ramp, tracking and two blended modality switches: every command is bit-identical
@@ -276,20 +293,32 @@ def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forw
         assert r.use_act is use_act
         ctl = make(r, modality="robot", ramp_duration=0.2, blend_duration=0.2, modality_blend_duration=0.2)
         ctl.encode_on_arrival = mode in ("arrival", "beside")
-        out, t, prewarmed = [], 0.0, []
+        out, t, prewarmed, precomputed = [], 0.0, [], []
         for k in range(120):
             q = robot.DEFAULT_JOINT_POS + 0.03 * np.sin(0.3 * k + np.arange(29))
-            ctl.on_joint_state(NAMES, q, 0.1 * np.cos(0.2 * k + np.arange(29)), t)
-            ctl.on_imu((0.01 * np.sin(0.1 * k), 0.0, 0.0, 1.0), (0.02, -0.01, 0.03 * np.cos(0.1 * k)), t)
+            dq = 0.1 * np.cos(0.2 * k + np.arange(29))
+            imu = (0.01 * np.sin(0.1 * k), 0.0, 0.0, 1.0), (0.02, -0.01, 0.03 * np.cos(0.1 * k))
+            ctl.on_joint_state(NAMES, q, dq, t)
+            ctl.on_imu(*imu, t)
             msgs = refs(t) if k >= 10 else {}
             if refs_first:
                 for m, msg in msgs.items():
                     assert ctl.on_reference(m, msg, t) == ""
+            if mode == "precompute" and k % 3 == 0:
+                # computed for a state that a newer one replaces before the tick (same reference, same last
+                # action): the tick must compute its own, although the values are back to what they were
+                ctl.on_joint_state(NAMES, q + 0.05, dq, t)
+                ctl.on_imu((0.05, 0.0, 0.0, 1.0), imu[1], t)
+                precomputed.append(ctl.precompute(t))
+                ctl.on_joint_state(NAMES, q, dq, t)
+                ctl.on_imu(*imu, t)
             if k in (40, 80):
                 ok, msg = ctl.set_modality("human" if k == 40 else "ee", t)
                 assert ok, msg
             if mode == "prewarm":  # the node's prewarm_lead: the network run on these inputs just before
                 prewarmed.append(ctl.prewarm(t))
+            if mode == "precompute" and k % 3:  # the node, on a state message just before the tick
+                precomputed.append(ctl.precompute(t))
             prepared = []
             worker = threading.Thread(target=lambda: prepared.extend(
                 ctl.prepare_reference(m, msg, t) for m, msg in msgs.items()))  # fmt: skip
@@ -306,6 +335,8 @@ def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forw
             t += DT
         if mode == "prewarm":
             assert sum(prewarmed) > 80, "prewarm ran the network on too few ticks for the comparison to mean much"
+        if mode == "precompute":
+            assert sum(precomputed) > 100
         return ctl, out
 
     def same(a, b):
@@ -320,6 +351,7 @@ def test_encode_in_tick_on_arrival_and_beside_the_tick_give_the_commands_of_forw
     same(new, old)
     same(in_tick, old)
     same(run("prewarm")[1], old)
+    same(run("precompute")[1], old)  # fall check and proprioception computed ahead, for the same or a newer state
     states = [s for s, _ in new]
     assert states[-1] is State.TRACKING and ctl_new.modality == "ee"
     assert states.count(State.TRACKING) > 80

@@ -282,6 +282,34 @@ def test_prewarm_runs_the_network_before_each_tracking_tick(ros_graph, start_nod
     assert len(rig.check_commands(n0)) >= 50
 
 
+def test_reference_guard_defers_references_to_after_the_tick(ros_graph, start_node, artifact_path):
+    """reference_guard (wall clock): a reference that arrives less than the guard before a tick is
+    handled once that tick's command is out. With a guard of 19 ms of the 20 ms period nearly every
+    window waits for a tick: they are counted on /diagnostics, none is lost (the node keeps tracking on
+    them and never falls back to STANDBY), and the commands stay finite and within the limits."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    def deferred() -> int:
+        msgs = ros_graph.collect(DiagnosticArray, "/diagnostics", 1, 10.0)
+        assert msgs, "no /diagnostics"
+        return int({kv.key: kv.value for kv in msgs[0].status[0].values}["deferred_references"])
+
+    rig = Rig(ros_graph)
+    start_node(PKG, EXE, parameters={
+        "policy": str(artifact_path), "modality": "robot", "ramp_duration": 0.2, "auto_enable": True,
+        "reference_timeout": 0.1, "state_timeout": 1.0, "encode_on_arrival": True, "reference_guard": 0.019,
+        "executor": "events",
+    })  # fmt: skip
+    rig.wait_state("STANDBY", 60.0)
+    rig.modalities = {"robot"}
+    rig.wait_state("TRACKING", 10.0)
+    n0, first = len(rig.commands), deferred()
+    ros_graph.spin_for(2.0)
+    assert deferred() >= first + 50  # ~100 windows in 2 s
+    assert [s.state for s in rig.status[-20:]] == ["TRACKING"] * 20
+    assert len(rig.check_commands(n0)) >= 50
+
+
 @pytest.mark.parametrize("encoding", [
     {},  # the default: encode + act in the tick, one executor thread
     # encoder on the reference worker, beside the tick, with the short interpreter switch interval that goes with it
