@@ -31,7 +31,9 @@ policy_node:
     encode_on_arrival: false         # true: encode reference windows in their callback, not in the tick
     reference_thread: false          # true: reference callbacks on a second executor thread (encoder beside the tick)
     gil_switch_interval: 0.0         # s, Python's thread switch interval; 0 = Python's 5 ms (with reference_thread: 0.0001)
-    prewarm_lead: 0.0                # s before each tick to run its network on the newest inputs (warm caches); 0 = off
+    prewarm_lead: 0.0                # s: state messages this long before a tick run its network / fall check /
+                                     #    proprioception ahead (warm caches, less in the tick); 0 = off
+    reference_guard: 0.0             # s: a reference arriving less than this before a tick is handled after it; 0 = off
     executor: single_threaded        # or events: rclpy.experimental.EventsExecutor (C++ loop; ~60 % less executor CPU)
     trace_observations: true
     timing_log: ""

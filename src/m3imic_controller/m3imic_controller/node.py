@@ -132,8 +132,9 @@ PARAMETERS = {
         "wall clock only: the first robot-state message that arrives at most this long (and at least "
         "PREWARM_MARGIN = 1 ms) before a tick runs the tick's network work on the newest inputs and discards "
         "it, so that the tick runs with warm caches (same commands; costs one more forward pass per period); "
-        "later ones compute their state's fall check and proprioception for the tick. At least the state "
-        "stream's period + 1 ms catches every period [s]; 0 = off", 0.0, 0.015)),
+        "later ones compute their state's fall check and proprioception for the tick, and one within 0.3 ms "
+        "of the tick is applied after it. At least the state stream's period + 1 ms catches every period "
+        "[s]; 0 = off", 0.0, 0.015)),
     "reference_guard": (0.0, _float(
         "wall clock, references on the executor thread (no reference_thread): a reference message that "
         "arrives less than this before a tick is due is handled right after that tick instead, so that "
@@ -304,6 +305,8 @@ class PolicyNode(Node):
             self._guard_ns = 0
         self._deferred_refs: deque = deque()
         self.deferred_references = 0
+        self._deferred_states: deque = deque()  # prewarm_lead: state messages that came just before a tick
+        self.deferred_states = 0
         # status and diagnostics are for people and monitors: wall-clock rates even under sim time
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p["status_rate"], self.publish_status, clock=self._steady)
@@ -368,7 +371,13 @@ class PolicyNode(Node):
     # ------------------------------------------------------------- inputs
     @_locked
     def on_joint_state(self, msg: JointState) -> None:
-        err = self.ctl.on_joint_state(msg.name, msg.position, msg.velocity, self.now())
+        if self._prewarm_lead > 0 and self._tick_due_within(PRECOMPUTE_MARGIN_NS):
+            self._deferred_states.append((self._apply_joint_state, msg, self.now()))  # see _ahead_of_tick
+            return
+        self._apply_joint_state(msg, self.now())
+
+    def _apply_joint_state(self, msg: JointState, now: float) -> None:
+        err = self.ctl.on_joint_state(msg.name, msg.position, msg.velocity, now)
         if err:
             self.warn(f"dropped: {err}")
         self._tick_unticked_instant()
@@ -377,8 +386,14 @@ class PolicyNode(Node):
 
     @_locked
     def on_imu(self, msg: Imu) -> None:
+        if self._prewarm_lead > 0 and self._tick_due_within(PRECOMPUTE_MARGIN_NS):
+            self._deferred_states.append((self._apply_imu, msg, self.now()))
+            return
+        self._apply_imu(msg, self.now())
+
+    def _apply_imu(self, msg: Imu, now: float) -> None:
         o, w = msg.orientation, msg.angular_velocity
-        err = self.ctl.on_imu((o.x, o.y, o.z, o.w), (w.x, w.y, w.z), self.now())
+        err = self.ctl.on_imu((o.x, o.y, o.z, o.w), (w.x, w.y, w.z), now)
         if err:
             self.warn(f"dropped: {err}")
         self._tick_unticked_instant()
@@ -574,6 +589,10 @@ class PolicyNode(Node):
         self._seen_transitions = sm.transitions
         if self.ctl.sm.refusals and self.ctl.sm.state is State.STANDBY and "refused" in self.ctl.sm.reason:
             self.warn(self.ctl.sm.reason)
+        while self._deferred_states:  # prewarm_lead: the states that arrived just before this tick
+            apply, msg, arrived = self._deferred_states.popleft()
+            self.deferred_states += 1
+            apply(msg, arrived)
         while self._deferred_refs:  # reference_guard: what arrived just before this tick, in arrival order
             self._handle_reference(*self._deferred_refs.popleft())
 
@@ -582,8 +601,10 @@ class PolicyNode(Node):
         timer's next due time, do ahead what the tick would do. The first one (at least PREWARM_MARGIN
         before) prewarms: the network on the newest inputs, once per period. The later ones (at least
         PRECOMPUTE_MARGIN before) compute the fall check and proprioception of their state, which the
-        tick uses if no newer state arrives (PolicyController.precompute). The state stream comes every
-        few ms anyway, so this needs no timer of its own."""
+        tick uses if no newer state arrives (PolicyController.precompute); one that arrives later than
+        that is applied after the tick (on_joint_state / on_imu), so the tick always finds its state's
+        work done — it samples the state PRECOMPUTE_MARGIN before its due time, whatever the phase of the
+        state stream. The state stream comes every few ms anyway, so this needs no timer of its own."""
         due = self.timer.time_until_next_call()
         lo, hi = self._prewarm_window_ns
         if due is None or not PRECOMPUTE_MARGIN_NS < due <= hi:
@@ -652,7 +673,7 @@ class PolicyNode(Node):
             "policy": self.runner.source, "inference_backend": self.runner.backend,
             "last_problem": self.ctl.last_problem or "none",
             "prewarms": str(self.prewarms), "prewarm_misses": str(self.prewarm_misses),
-            "deferred_references": str(self.deferred_references),
+            "deferred_references": str(self.deferred_references), "deferred_states": str(self.deferred_states),
             "reference_thread": str(self._ref_queue is not None), "executor": self.get_parameter("executor").value,
             "gil_switch_interval": f"{sys.getswitchinterval():.6f}",
         }  # fmt: skip

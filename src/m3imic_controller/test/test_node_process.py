@@ -314,8 +314,9 @@ def test_reference_guard_defers_references_to_after_the_tick(ros_graph, start_no
     {},  # the default: encode + act in the tick, one executor thread
     # encoder on the reference worker, beside the tick, with the short interpreter switch interval that goes with it
     {"encode_on_arrival": True, "reference_thread": True, "gil_switch_interval": 0.0001},
-    # and all of config/realtime.yaml that applies on the sim clock: the C++ events executor too
-    {"encode_on_arrival": True, "reference_thread": True, "gil_switch_interval": 0.0001, "executor": "events"},
+    # all of config/realtime.yaml that applies on the sim clock (prewarm and the guard are wall-clock only):
+    # encode on arrival on the executor thread, the C++ events executor
+    {"encode_on_arrival": True, "executor": "events"},
 ], ids=["in_tick", "on_arrival_thread", "events_executor"])  # fmt: skip
 def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, switch_artifact_path, encoding):
     """Against the sim node in lockstep with the base held; with the encoder in the tick, and on the
