@@ -49,23 +49,24 @@ def load_checkpoint(path: str | Path) -> dict:
     return ckpt
 
 
-def averaged_actor_state(paths: list[Path]) -> dict[str, torch.Tensor]:
-    """The uniform average of several checkpoints' actor weights (and observation-normaliser statistics).
+def averaged_actor_state(actors: list[tuple[Path, dict[str, torch.Tensor]]]) -> dict[str, torch.Tensor]:
+    """The uniform average of several checkpoints' actor weights and observation-normaliser statistics,
+    given as ``(path, actor_state_dict)`` pairs; the last is the one the others are checked against.
 
     Successive PPO checkpoints of one run scatter around the policy the run is converging to (here
     evaluated success swung by 15 points within 200 iterations); their average is a point estimate of
     it (stochastic weight averaging). Only checkpoints of the same network can be averaged: a tensor
     that is missing or of another shape is refused with the file that differs. Integer tensors (the
     normaliser's count) are taken from the last checkpoint."""
-    states = [load_checkpoint(p)["actor_state_dict"] for p in paths]
-    ref = states[-1]
-    for p, st in zip(paths, states):
+    last, ref = actors[-1]
+    states = [st for _, st in actors]
+    for p, st in actors:
         if st.keys() != ref.keys():
-            raise ValueError(f"{p}: actor tensors {sorted(st.keys() ^ ref.keys())} differ from {paths[-1]}")
+            raise ValueError(f"{p}: actor tensors {sorted(st.keys() ^ ref.keys())} differ from {last}")
         bad = [k for k in ref if st[k].shape != ref[k].shape]
         if bad:
             raise ValueError(f"{p}: actor tensor {bad[0]} is {tuple(st[bad[0]].shape)}, "
-                             f"{tuple(ref[bad[0]].shape)} in {paths[-1]}: not the same network")
+                             f"{tuple(ref[bad[0]].shape)} in {last}: not the same network")
     return {k: torch.stack([st[k] for st in states]).mean(0) if t.is_floating_point() else t
             for k, t in ref.items()}  # fmt: skip
 
@@ -84,7 +85,11 @@ def actor_from_checkpoint(path: str | Path, average_with: list[str | Path] = ())
         distribution_cfg={"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "log"},
     )  # fmt: skip
     averaged = [Path(p) for p in average_with]
-    actor.load_state_dict(averaged_actor_state([*averaged, path]) if averaged else ckpt["actor_state_dict"])
+    if averaged:  # this checkpoint is loaded already: only the others are read here
+        others = [(p, load_checkpoint(p)["actor_state_dict"]) for p in averaged]
+        actor.load_state_dict(averaged_actor_state([*others, (path, ckpt["actor_state_dict"])]))
+    else:
+        actor.load_state_dict(ckpt["actor_state_dict"])
     actor.eval()
     steps = ((ckpt.get("infos") or {}).get("env") or {}).get("curriculum", {}).get("env_steps")
     return actor, {"checkpoint": str(path), "iteration": int(ckpt.get("iter", -1)), "config": cfg,
@@ -133,7 +138,7 @@ def write_warm_start(checkpoint: str | Path, out: str | Path) -> Path:
     this is ~1/6 of it. ``m3imic-train --init-from`` starts a new run from it
     (fresh optimizers and curriculum: a warm start, not an exact resume).
     """
-    ckpt = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    ckpt = load_checkpoint(checkpoint)
     half = {
         k: {n: (t.half() if t.is_floating_point() else t) for n, t in ckpt[k].items()}
         for k in ("actor_state_dict", "critic_state_dict")
