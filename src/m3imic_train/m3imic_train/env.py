@@ -182,13 +182,29 @@ class M3imicEnv:
     def _uniform(self, shape, half: float) -> torch.Tensor:
         return (torch.rand(shape, generator=self.gen) * 2.0 - 1.0) * half
 
-    def _reset(self, env_ids: torch.Tensor) -> None:
-        """Reference-state initialisation at a curriculum-sampled point, with noise."""
+    def reset_at_segments(self, segments: torch.Tensor) -> TensorDict:
+        """Restart every environment in the given 1 s segments (one per env); returns the observations.
+
+        The evaluation uses this to spread its starts evenly over the clips
+        instead of drawing them at random, which is what made two evaluations
+        of one policy differ by more than their standard error.
+        """
+        segments = torch.as_tensor(segments, dtype=torch.long)
+        if segments.shape != (self.num_envs,):
+            raise ValueError(f"reset_at_segments: need {self.num_envs} segment ids, got shape {tuple(segments.shape)}")
+        if segments.min() < 0 or segments.max() >= self.motions.num_segments:
+            raise ValueError(f"reset_at_segments: segment ids must lie in [0, {self.motions.num_segments})")
+        self._reset(torch.arange(self.num_envs), segments)
+        self._obs = self._observations()
+        return self._obs
+
+    def _reset(self, env_ids: torch.Tensor, segments: torch.Tensor | None = None) -> None:
+        """Reference-state initialisation at a curriculum-sampled (or the given) point, with noise."""
         n = env_ids.numel()
         if n == 0:
             return
         m = self.motions
-        seg = self.curriculum.sample(n, self.gen)
+        seg = self.curriculum.sample(n, self.gen) if segments is None else segments
         clip = m.seg_clip[seg]
         t = m.seg_start[seg] + (torch.rand(n, generator=self.gen) * m.seg_len[seg]).long()
         self.segment[env_ids], self.clip[env_ids], self.t[env_ids] = seg, clip, t

@@ -1,9 +1,14 @@
 """``m3imic-eval``: the paper's metrics for an exported policy, per modality.
 
 For each modality (pi^r robot, pi^h human, pi^e end-effector) and split,
-every environment starts one episode at a uniformly random point of the
-clips (curriculum, randomisation, pushes and noise off) and runs it until a
-termination, the end of its clip or 10 s. Per episode:
+every environment starts one episode in the clips (curriculum,
+randomisation, pushes and noise off) and runs it until a termination, the
+end of its clip or 10 s. By default the starts are spread evenly over the
+split's 1 s segments (one random offset, then every S/N-th segment, a random
+frame within each), so each clip gets episodes in proportion to its length
+and two seeds differ only by where in a segment they start; ``--starts
+random`` draws the segments with replacement, as before 2026-12-14 (with 256
+starts, two seeds of one policy were 5 points apart). Per episode:
 
 * success — the root (pelvis) orientation stayed within 45 deg of the
   reference for the whole episode and no termination fired;
@@ -114,12 +119,24 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
     )
 
 
+STARTS = ("even", "random")
+
+
+def even_segments(num_segments: int, n: int, seed: int) -> torch.Tensor:
+    """``n`` segment ids spread evenly over ``num_segments`` (systematic sampling, one random offset)."""
+    u = float(torch.rand(1, generator=torch.Generator().manual_seed(seed)))
+    return ((torch.arange(n, dtype=torch.float64) + u) * (num_segments / n)).long().clamp_max(num_segments - 1)
+
+
 def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], modalities: list[str],
              num_envs: int = 64, clips: list[str] | None = None, seed: int = 1,
-             base_cfg: EnvConfig | None = None) -> dict:  # fmt: skip
+             base_cfg: EnvConfig | None = None, starts: str = "even") -> dict:  # fmt: skip
     """Metrics[split][modality] for an artifact; artifact metadata is validated first."""
+    if starts not in STARTS:
+        raise ValueError(f"starts must be one of {STARTS}, got {starts!r}")
     policy, meta = artifact.load_artifact(policy_path)
-    results: dict = {"policy": str(policy_path), "provenance": meta.get("provenance", {}), "splits": {}}
+    results: dict = {"policy": str(policy_path), "provenance": meta.get("provenance", {}), "starts": starts,
+                     "seed": seed, "splits": {}}  # fmt: skip
     for split in splits:
         lib = MotionLibrary.from_folder(dataset, split=split, names=clips or None)
         results["splits"][split] = {"clips": lib.num_clips, "per_clip": {}}
@@ -128,6 +145,8 @@ def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], mo
             cfg.num_envs, cfg.seed = num_envs, seed
             env = M3imicEnv(cfg, lib)
             try:
+                if starts == "even":
+                    env.reset_at_segments(even_segments(lib.num_segments, num_envs, seed))
                 m = run_episodes(env, policy, modality)
             finally:
                 env.close()
@@ -201,6 +220,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clips", action="append", default=[], help="clip ids or patterns (default: all of the split)")
     ap.add_argument("--num-envs", type=int, default=64, help="episodes per split and modality")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--starts", choices=STARTS, default="even",
+                    help="even: starts spread evenly over the clips' segments (default); random: drawn with replacement")  # fmt: skip
     ap.add_argument("--out", default="outputs/eval", help="folder for eval.md, eval.json, error.png")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -210,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"m3imic-eval: unknown modalities {bad}; choose from {list(layout.MODALITIES)}", file=sys.stderr)
         return 2
     try:
-        res = evaluate(a.policy, a.dataset, a.splits.split(","), mods, a.num_envs, a.clips, a.seed)
+        res = evaluate(a.policy, a.dataset, a.splits.split(","), mods, a.num_envs, a.clips, a.seed, starts=a.starts)
     except (artifact.ArtifactError, ValueError, FileNotFoundError) as e:
         print(f"m3imic-eval: {e}", file=sys.stderr)
         return 2

@@ -56,3 +56,40 @@ def test_per_clip_splits_episodes_by_their_clip():
                                       "vel_mps": 0.3, "speed_mps": 0.2, "ref_speed_mps": 0.4, "episode_s": 1.0})
     assert m.summary()["episodes"] == 4 and m.summary()["success_pct"] == 75.0
     assert per["a"]["success_pct"] == 100.0 and per["c"]["mpkpe_mm"] == 40.0
+
+
+def test_even_segments_spread_starts_over_every_segment():
+    import numpy as np
+
+    # more starts than segments: every segment gets its share, to within one
+    seg = evaluate.even_segments(14, 64, seed=2).numpy()
+    counts = np.bincount(seg, minlength=14)
+    assert counts.min() >= 4 and counts.max() <= 5 and counts.sum() == 64
+    # fewer starts than segments: evenly spaced, in range, and the seed moves the offset
+    a, b = evaluate.even_segments(100, 8, seed=1).numpy(), evaluate.even_segments(100, 8, seed=3).numpy()
+    assert a.min() >= 0 and a.max() < 100 and set(np.diff(a)) <= {12, 13}
+    assert not np.array_equal(a, b)
+
+
+def test_even_starts_put_episodes_on_every_clip_in_proportion(tiny):
+    from m3imic_train.env import EnvConfig, M3imicEnv
+    from m3imic_train.motion_library import MotionLibrary
+
+    lib = MotionLibrary.from_folder(tiny, split=None)
+    cfg = EnvConfig().evaluation()
+    cfg.num_envs, cfg.seed = 6, 1
+    env = M3imicEnv(cfg, lib)
+    try:
+        seg = evaluate.even_segments(lib.num_segments, 6, seed=1)
+        env.reset_at_segments(seg)
+        assert env.segment.tolist() == seg.tolist()
+        # two 3 s clips: three episodes each, each starting inside its segment
+        assert sorted(env.clip.tolist()) == [0, 0, 0, 1, 1, 1]
+        start = lib.seg_start[seg]
+        assert ((env.t >= start) & (env.t < start + lib.seg_len[seg])).all()
+        with pytest.raises(ValueError, match="need 6 segment ids"):
+            env.reset_at_segments(seg[:5])
+        with pytest.raises(ValueError, match="segment ids must lie in"):
+            env.reset_at_segments(seg + lib.num_segments)
+    finally:
+        env.close()
