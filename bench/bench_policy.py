@@ -19,6 +19,13 @@ at 50 Hz, so the node tracks for the whole run. The node logs every tick
 Baseline, measured in the same run: a bare rclpy node with a 50 Hz timer
 that does nothing, against the same replayer — the jitter this machine's
 scheduler and the Python executor give without any policy work.
+
+Witnesses: beside every run, one process per CPU, pinned to it and at the
+node's priority, sleeps 1 ms at a time and keeps its wake-up times. For a
+missed tick the script prints each witness' longest gap over that period:
+when every CPU's witness stalled too, the virtual machine stopped (the
+host's doing), not the node. With ``realtime_priority`` the replayer runs
+under SCHED_FIFO two below it, as a robot's state bridge would.
 The policy is the shipped artifact (m3imic_core's ``default.pt``), whose
 network the node runs in NumPy (``inference_backend``); ``--policy random``
 takes a random-weights artifact of the real sizes (m3imic_controller.testing),
@@ -49,8 +56,16 @@ PERIOD = 0.02
 
 
 # ---------------------------------------------------------------- replayer
-def replay(modality: str, duration: float) -> None:
-    """Publish a recorded motion's state stream (200 Hz) and reference windows (50 Hz)."""
+def replay(modality: str, duration: float, prio: int = 0) -> None:
+    """Publish a recorded motion's state stream (200 Hz) and reference windows (50 Hz).
+
+    With ``prio`` > 0 the replayer (and the middleware threads it starts) runs under
+    SCHED_FIFO, as a robot's state bridge would: at normal priority beside a training
+    run it once stopped publishing for longer than the node's ``state_timeout``,
+    which ended the run in DAMPING.
+    """
+    if prio > 0:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
     import rclpy
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
@@ -125,6 +140,46 @@ def replay(modality: str, duration: float) -> None:
         pass
     node.destroy_node()
     rclpy.try_shutdown()
+
+
+# ---------------------------------------------------------------- stall witness
+def witness(duration: float, out: str, prio: int, cpu: int) -> None:
+    """Sleep 1 ms at a time on one CPU, under SCHED_FIFO ``prio``, and keep every wake-up time.
+
+    One witness runs pinned to each CPU beside the node. A wake-up gap far
+    over 1 ms on a CPU means nothing at this priority could run there; gaps on
+    every CPU over the same span of a missed tick mean the whole virtual
+    machine stopped, which no setting of the node can help.
+    """
+    os.sched_setaffinity(0, {cpu})
+    if prio > 0:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    stamps = np.empty(int(duration * 1000) + 1000)
+    n, t0 = 0, time.monotonic()
+    try:
+        while n < stamps.size:
+            stamps[n] = t = time.monotonic()
+            n += 1
+            if t - t0 > duration:
+                break
+            time.sleep(0.001)
+    except KeyboardInterrupt:
+        pass
+    np.save(out, stamps[:n])
+
+
+def witness_gaps(stamps: np.ndarray, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+    """The longest wake-up gap (s) of a witness that overlaps each interval [t0, t1]; NaN if it has none."""
+    if stamps.size < 2:
+        return np.full(np.shape(t0), np.nan)
+    gap = np.diff(stamps)
+    out = []
+    for a, b in zip(np.atleast_1d(t0), np.atleast_1d(t1)):
+        # gaps [stamps[i], stamps[i+1]] that overlap [a, b]
+        lo, hi = np.searchsorted(stamps, a, side="right") - 1, np.searchsorted(stamps, b, side="left")
+        g = gap[max(lo, 0): max(hi, 0)]
+        out.append(float(g.max()) if g.size else np.nan)
+    return np.array(out)
 
 
 # ---------------------------------------------------------------- baseline
@@ -217,7 +272,7 @@ class StealSampler:
 
 
 # ---------------------------------------------------------------- analysis
-def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
+def summarize(path: str, name: str, steal: StealSampler | None = None, witnesses: list[np.ndarray] = ()) -> dict:
     from m3imic_controller import thread_stats
 
     d = np.load(path)
@@ -258,6 +313,14 @@ def summarize(path: str, name: str, steal: StealSampler | None = None) -> dict:
             # the executor thread's own account of each late period (m3imic_controller.thread_stats)
             row["late_periods"] = [{"period_ms": 1e3 * float(w[k + 1] - w[k]), "steal_ms": 1e3 * float(x), **e}
                                    for k, x, e in zip(late, st, thread_stats.explain_periods(sched, late, late + 1))]  # fmt: skip
+            gaps = [witness_gaps(ws, w[late], w[late + 1]) for ws in witnesses]
+            for i, lp in enumerate(row["late_periods"]):
+                lp["witness_gap_ms"] = [1e3 * float(g[i]) for g in gaps]
+    if witnesses and "wall" in d.files and track.any():
+        # stalls of the witnesses alone over the tracking span: how often the machine stopped at all
+        a, b = d["wall"][track][0], d["wall"][track][-1]
+        row["witness_stalls_over_30ms"] = [int(np.sum(np.diff(ws[(ws >= a) & (ws <= b)]) > 1.5 * PERIOD))
+                                           for ws in witnesses]  # fmt: skip
     if sched is not None and sched_end is not None and len(sched) == len(sched_end) == len(track) and track.any():
         # the slowest 1 % of tracking ticks: was their compute time spent running, or queued for a CPU?
         idx = np.nonzero(track)[0]
@@ -305,14 +368,21 @@ def _stop(p: subprocess.Popen, timeout: float = 20.0) -> None:
 def run_phase(kind: str, modality: str, duration: float, policy: str, work: Path, domain: int,
               node_params: tuple[str, ...] = ()) -> dict:  # fmt: skip
     out = work / f"{kind}_{modality}.npz"
-    rep = _start([sys.executable, __file__, "--replay", modality, "--replay-duration", str(duration + 240)],
+    prios = [int(kv.split(":=")[1]) for kv in node_params if kv.startswith("realtime_priority:=")]
+    prio = prios[-1] if prios else 0
+    # the replayer below the node's middleware threads (prio - 1), the witnesses at the node's priority
+    rep = _start([sys.executable, __file__, "--replay", modality, "--replay-duration", str(duration + 240),
+                  "--replay-prio", str(max(1, prio - 2) if prio else 0)],
                  domain, work / f"replay_{kind}_{modality}.log")  # fmt: skip
+    wit_files = [work / f"witness_{kind}_{modality}_cpu{c}.npy" for c in sorted(os.sched_getaffinity(0))]
+    wits = [_start([sys.executable, __file__, "--witness", str(duration + 240), "--witness-out", str(f),
+                    "--witness-prio", str(prio), "--witness-cpu", f.stem.rsplit("cpu", 1)[1]],
+                   domain, f.with_suffix(".log")) for f in wit_files]  # fmt: skip
     load0 = os.getloadavg()[0]
     with StealSampler() as steal:
         if kind == "baseline":
-            prio = [kv.split(":=")[1] for kv in node_params if kv.startswith("realtime_priority:=")]
             node = _start([sys.executable, __file__, "--bare-timer", str(duration), "--bare-out", str(out),
-                           "--bare-prio", prio[0] if prio else "0"], domain, work / "bare.log")  # fmt: skip
+                           "--bare-prio", str(prio)], domain, work / "bare.log")  # fmt: skip
             node.wait(duration + 120)
         else:
             exe = rosutil.executable_path("m3imic_controller", "policy_node")
@@ -324,16 +394,18 @@ def run_phase(kind: str, modality: str, duration: float, policy: str, work: Path
             deadline = time.monotonic() + 180.0
             while "-> TRACKING" not in log.read_text(errors="replace"):
                 if time.monotonic() > deadline or node.poll() is not None:
-                    _stop(node)
-                    _stop(rep)
+                    for p in (node, rep, *wits):
+                        _stop(p)
                     raise RuntimeError(f"policy {modality}: never started TRACKING; see {log}")
                 time.sleep(0.5)
             time.sleep(duration + 1.0)  # + the STANDBY -> TRACKING blend
             _stop(node)
-        _stop(rep)
+        for p in (rep, *wits):
+            _stop(p)
     if not out.is_file():
         raise RuntimeError(f"{kind} {modality}: no timing log; see {work}")
-    row = summarize(str(out), f"{kind}:{modality}", steal)
+    witnesses = [np.load(f) for f in wit_files if f.is_file()]
+    row = summarize(str(out), f"{kind}:{modality}", steal, witnesses)
     row["loadavg_1min_start"], row["loadavg_1min_end"] = load0, os.getloadavg()[0]
     return row
 
@@ -352,9 +424,17 @@ def main() -> int:
     ap.add_argument("--bare-timer", type=float, help=argparse.SUPPRESS)
     ap.add_argument("--bare-out", help=argparse.SUPPRESS)
     ap.add_argument("--bare-prio", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--replay-prio", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--witness", type=float, help=argparse.SUPPRESS)
+    ap.add_argument("--witness-out", help=argparse.SUPPRESS)
+    ap.add_argument("--witness-prio", type=int, default=0, help=argparse.SUPPRESS)
+    ap.add_argument("--witness-cpu", type=int, default=0, help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.replay:
-        replay(a.replay, a.replay_duration)
+        replay(a.replay, a.replay_duration, a.replay_prio)
+        return 0
+    if a.witness:
+        witness(a.witness, a.witness_out, a.witness_prio, a.witness_cpu)
         return 0
     if a.bare_timer:
         bare_timer(a.bare_timer, a.bare_out, a.bare_prio)
@@ -399,6 +479,11 @@ def main() -> int:
                   f"{lp['waited_ms']:.1f}, asleep {asleep:.1f} ms; switches {lp['voluntary']} voluntary / "
                   f"{lp['involuntary']} involuntary; faults {lp['minor_faults']} / {lp['major_faults']} major; "
                   f"steal {lp['steal_ms']:.0f} ms")  # fmt: skip
+            if lp.get("witness_gap_ms"):
+                print(f"{'':<18}longest wake-up gap of the 1 ms witness on each CPU over it: "
+                      + ", ".join(f"cpu{i} {g:.0f} ms" for i, g in enumerate(lp["witness_gap_ms"])))
+        if "witness_stalls_over_30ms" in r:
+            print(f"{'':<16}witness stalls > 30 ms while tracking, per CPU: {r['witness_stalls_over_30ms']}")
         if "between_ticks_cpu_ms" in r:
             print(f"{'':<16}executor thread CPU between ticks: {r['between_ticks_cpu_ms']:.2f} ms per period (median)")
         if "slowest_1pct" in r:
