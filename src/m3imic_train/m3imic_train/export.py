@@ -49,15 +49,26 @@ def load_checkpoint(path: str | Path) -> dict:
     return ckpt
 
 
-def averaged_actor_state(actors: list[tuple[Path, dict[str, torch.Tensor]]]) -> dict[str, torch.Tensor]:
-    """The uniform average of several checkpoints' actor weights and observation-normaliser statistics,
+def averaged_actor_state(actors: list[tuple[Path, dict[str, torch.Tensor]]],
+                         weights: list[float] | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
+    """The average of several checkpoints' actor weights and observation-normaliser statistics,
     given as ``(path, actor_state_dict)`` pairs; the last is the one the others are checked against.
+    ``weights`` (one per pair, normalised here; default uniform) make it a weighted average.
 
     Successive PPO checkpoints of one run scatter around the policy the run is converging to (here
     evaluated success swung by 15 points within 200 iterations); their average is a point estimate of
     it (stochastic weight averaging). Only checkpoints of the same network can be averaged: a tensor
     that is missing or of another shape is refused with the file that differs. Integer tensors (the
-    normaliser's count) are taken from the last checkpoint."""
+    normaliser's count) are taken from the last checkpoint.
+
+    Weighted, it also interpolates between a run and its continuation: ``loco_v7`` is ``loco_v6``
+    resumed with one more termination, and a quarter of ``loco_v6`` in the mix kept most of
+    ``loco_v7``'s E_vel and gained ``loco_v6``'s success (docs/training.md, "Interpolating runs")."""
+    w = torch.ones(len(actors)) if weights is None else torch.as_tensor(weights, dtype=torch.float64)
+    if w.shape != (len(actors),) or not torch.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
+        raise ValueError(f"weights {list(map(float, w.flatten()))}: need {len(actors)} finite, non-negative "
+                         "numbers, not all zero (one per checkpoint)")
+    w = (w / w.sum()).float()
     last, ref = actors[-1]
     states = [st for _, st in actors]
     for p, st in actors:
@@ -67,14 +78,15 @@ def averaged_actor_state(actors: list[tuple[Path, dict[str, torch.Tensor]]]) -> 
         if bad:
             raise ValueError(f"{p}: actor tensor {bad[0]} is {tuple(st[bad[0]].shape)}, "
                              f"{tuple(ref[bad[0]].shape)} in {last}: not the same network")
-    return {k: torch.stack([st[k] for st in states]).mean(0) if t.is_floating_point() else t
-            for k, t in ref.items()}  # fmt: skip
+    return {k: torch.einsum("n,n...->...", w.to(t.dtype), torch.stack([st[k] for st in states]))
+            if t.is_floating_point() else t for k, t in ref.items()}  # fmt: skip
 
 
-def actor_from_checkpoint(path: str | Path, average_with: list[str | Path] = ()) -> tuple[M3imicActor, dict]:
+def actor_from_checkpoint(path: str | Path, average_with: list[str | Path] = (),
+                          weights: list[float] | None = None) -> tuple[M3imicActor, dict]:  # fmt: skip
     """Rebuild the trained actor (with its autoencoder) from an ``m3imic-train`` checkpoint; with
-    ``average_with``, from the average of those checkpoints' weights and this one's (its config and
-    iteration are the ones recorded)."""
+    ``average_with``, from the average of this one's weights and those checkpoints' (its config and
+    iteration are the ones recorded); ``weights``: one per checkpoint, this one first."""
     path = Path(path)
     ckpt = load_checkpoint(path)
     cfg = TrainConfig.from_dict((ckpt.get("infos") or {}).get("config", {}))
@@ -85,16 +97,22 @@ def actor_from_checkpoint(path: str | Path, average_with: list[str | Path] = ())
         distribution_cfg={"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "log"},
     )  # fmt: skip
     averaged = [Path(p) for p in average_with]
+    if weights is not None and len(weights) != len(averaged) + 1:
+        raise ValueError(f"{len(weights)} weights for {len(averaged) + 1} checkpoints ({path.name} and "
+                         f"{len(averaged)} to average with): give one per checkpoint, {path.name}'s first")
     if averaged:  # this checkpoint is loaded already: only the others are read here
         others = [(p, load_checkpoint(p)["actor_state_dict"]) for p in averaged]
-        actor.load_state_dict(averaged_actor_state([*others, (path, ckpt["actor_state_dict"])]))
+        w = None if weights is None else [*weights[1:], weights[0]]
+        actor.load_state_dict(averaged_actor_state([*others, (path, ckpt["actor_state_dict"])], w))
     else:
         actor.load_state_dict(ckpt["actor_state_dict"])
     actor.eval()
     steps = ((ckpt.get("infos") or {}).get("env") or {}).get("curriculum", {}).get("env_steps")
     return actor, {"checkpoint": str(path), "iteration": int(ckpt.get("iter", -1)), "config": cfg,
                    "env_steps": None if steps is None else int(steps),
-                   "averaged": [p.name for p in averaged]}  # fmt: skip
+                   # run folder and file: averages may mix runs (a run and its continuation)
+                   "averaged": [f"{p.resolve().parent.name}/{p.name}" for p in averaged],
+                   "weights": None if weights is None or not averaged else [float(x) for x in weights]}  # fmt: skip
 
 
 def scripted_policy(actor: M3imicActor) -> torch.jit.ScriptModule:
@@ -103,11 +121,12 @@ def scripted_policy(actor: M3imicActor) -> torch.jit.ScriptModule:
         return torch.jit.script(DeployedPolicy(actor).eval())
 
 
-def export(checkpoint: str | Path, out: str | Path, average_with: list[str | Path] = ()) -> dict:
-    actor, info = actor_from_checkpoint(checkpoint, average_with)
+def export(checkpoint: str | Path, out: str | Path, average_with: list[str | Path] = (),
+           weights: list[float] | None = None) -> dict:  # fmt: skip
+    actor, info = actor_from_checkpoint(checkpoint, average_with, weights)
     cfg: TrainConfig = info["config"]
     provenance = {
-        "checkpoint": Path(info["checkpoint"]).name,
+        "checkpoint": f"{Path(info['checkpoint']).resolve().parent.name}/{Path(info['checkpoint']).name}",
         "iteration": info["iteration"],
         "dataset": cfg.dataset,
         "clips": cfg.clips,
@@ -122,6 +141,8 @@ def export(checkpoint: str | Path, out: str | Path, average_with: list[str | Pat
     }
     if info["averaged"]:
         provenance["averaged_with"] = info["averaged"]
+        if info["weights"] is not None:
+            provenance["average_weights"] = info["weights"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)
         module = scripted_policy(actor)
@@ -159,7 +180,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--average-with", nargs="+", default=[], metavar="CKPT",
                     help="export the average of these checkpoints' actor weights and CHECKPOINT's (checkpoints "
                          "of the same run a few iterations apart; see docs/training.md)")
+    ap.add_argument("--weights", nargs="+", type=float, metavar="W",
+                    help="with --average-with: one weight per checkpoint, CHECKPOINT's first (normalised; "
+                         "default: uniform)")  # fmt: skip
     a = ap.parse_args(argv)
+    if a.weights and not a.average_with:
+        print("m3imic-export: --weights needs --average-with (one weight per checkpoint)", file=sys.stderr)
+        return 2
     ckpt = Path(a.checkpoint)
     if ckpt.is_dir():
         from m3imic_train.train import latest_checkpoint
@@ -170,7 +197,7 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         ckpt = found
     try:
-        meta = export(ckpt, a.out, a.average_with)
+        meta = export(ckpt, a.out, a.average_with, a.weights)
     except (FileNotFoundError, ValueError) as e:
         print(f"m3imic-export: {e}", file=sys.stderr)
         return 2

@@ -111,12 +111,24 @@ def test_short_run_resume_and_export(tmp_path):
     # --average-with: the artifact is the mean of the checkpoints' actor weights; other networks are refused
     assert export.main([str(ck2), "--average-with", str(ck), "-o", str(tmp_path / "avg.pt")]) == 0
     _, avg_meta = artifact.load_artifact(tmp_path / "avg.pt")
-    assert avg_meta["provenance"]["averaged_with"] == [ck.name] and avg_meta["provenance"]["iteration"] == 2
+    assert avg_meta["provenance"]["averaged_with"] == [f"{ck.parent.name}/{ck.name}"]
+    assert avg_meta["provenance"]["iteration"] == 2 and "average_weights" not in avg_meta["provenance"]
     avg_actor, _ = export.actor_from_checkpoint(ck2, [ck])
     key = "mlp.0.weight"
     a, b = first["actor_state_dict"][key], second["actor_state_dict"][key]
     assert not torch.equal(a, b)
     torch.testing.assert_close(avg_actor.state_dict()[key], (a + b) / 2)
+    # --weights: CHECKPOINT's first, normalised; recorded in the provenance
+    w_actor, _ = export.actor_from_checkpoint(ck2, [ck], weights=[3.0, 1.0])
+    torch.testing.assert_close(w_actor.state_dict()[key], 0.75 * b + 0.25 * a)
+    assert export.main([str(ck2), "--average-with", str(ck), "--weights", "3", "1", "-o", str(tmp_path / "w.pt")]) == 0
+    assert artifact.load_artifact(tmp_path / "w.pt")[1]["provenance"]["average_weights"] == [3.0, 1.0]
+    with pytest.raises(ValueError, match="1 weights for 2 checkpoints"):
+        export.actor_from_checkpoint(ck2, [ck], weights=[1.0])
+    with pytest.raises(ValueError, match="non-negative"):
+        export.actor_from_checkpoint(ck2, [ck], weights=[1.0, -1.0])
+    assert export.main([str(ck2), "--weights", "1", "-o", str(tmp_path / "y.pt")]) == 2
+    assert not (tmp_path / "y.pt").exists()
     other = tmp_path / "other.pt"
     first["actor_state_dict"][key] = torch.zeros(3, 3)
     torch.save(first, other)
