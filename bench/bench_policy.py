@@ -151,6 +151,10 @@ def witness(duration: float, out: str, prio: int, cpu: int) -> None:
     every CPU over the same span of a missed tick mean the whole virtual
     machine stopped, which no setting of the node can help.
     """
+    # started from a background shell SIGINT arrives ignored, and Python then installs no handler
+    # for it: the stop would wait, then kill, and the stamps be lost
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.default_int_handler)
     os.sched_setaffinity(0, {cpu})
     if prio > 0:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
