@@ -11,9 +11,10 @@ the training evaluation's definitions.
 The robot stands free (no gantry): the test fails if it falls within the 2 s,
 if a command is non-finite or a frame is missing, if the policy does not track
 from the first command after the start gate on every frame, or if the
-root-relative body error exceeds a bound. With the shipped policy (iteration
-6460 of loco_v6) the free-standing runs measured 55.1 / 56.0 / 55.8 mm
-(robot / human / ee; 6170: 56.3 / 55.7 / 56.5; 6040: 58.2 / 57.5 / 57.9; 5180: 53.1 / 55.8 / 54.6; 4295: 57.7 / 56.4 / 58.1; 3762: 51.9 / 51.1 / 50.7, the
+root-relative body error exceeds a bound. With the shipped policy (the
+weighted mean of loco_v7 8440…8530 and a tenth of loco_v6 6560…6576) the
+free-standing runs measured 57.3 / 56.7 / 57.9 mm (robot / human / ee;
+loco_v6 6460: 55.1 / 56.0 / 55.8; 6170: 56.3 / 55.7 / 56.5; 6040: 58.2 / 57.5 / 57.9; 5180: 53.1 / 55.8 / 54.6; 4295: 57.7 / 56.4 / 58.1; 3762: 51.9 / 51.1 / 50.7, the
 same to the last digit in three repeats beside a training run); the bound,
 70 mm, leaves room for a busier machine, where a late reference window can
 change a tick (``docs/parity.md``: up to 9 % apart from the training env

@@ -62,8 +62,9 @@ def averaged_actor_state(actors: list[tuple[Path, dict[str, torch.Tensor]]],
     normaliser's count) are taken from the last checkpoint.
 
     Weighted, it also interpolates between a run and its continuation: ``loco_v7`` is ``loco_v6``
-    resumed with one more termination, and a quarter of ``loco_v6`` in the mix kept most of
-    ``loco_v7``'s E_vel and gained ``loco_v6``'s success (docs/training.md, "Interpolating runs")."""
+    resumed with one more termination, and a tenth of ``loco_v6`` in the mix kept most of
+    ``loco_v7``'s E_vel and won back most of ``loco_v6``'s success (docs/training.md, "Even starts,
+    1024 episodes, and interpolating two runs")."""
     w = torch.ones(len(actors)) if weights is None else torch.as_tensor(weights, dtype=torch.float64)
     if w.shape != (len(actors),) or not torch.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
         raise ValueError(f"weights {list(map(float, w.flatten()))}: need {len(actors)} finite, non-negative "
