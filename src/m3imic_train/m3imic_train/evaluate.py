@@ -238,7 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(res)
-    (out / "eval.md").write_text(f"# m3imic-eval of {a.policy}\n\n{table}{per_clip_table(res)}")
+    starts = f"{a.num_envs} starts per row, {a.starts} (seed {a.seed})"
+    (out / "eval.md").write_text(f"# m3imic-eval of {a.policy}\n\n{starts}\n\n{table}{per_clip_table(res)}")
     (out / "eval.json").write_text(json.dumps(res, indent=1))
     plot(res, out / "error.png")
     print(table)

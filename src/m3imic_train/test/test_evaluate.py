@@ -38,6 +38,7 @@ def test_eval_writes_overall_and_per_clip_results(tiny, tmp_path):
             if clip == "tiny_0":
                 assert overall["success_pct"] == 100.0 and overall["mpkpe_mm"] < 90.0
     md = (out / "eval.md").read_text()
+    assert "6 starts per row, even (seed 1)" in md
     assert "### train: per clip" in md and "| tiny_0 | 6 |" in md and "success ee (%)" in md
     assert (out / "error.png").stat().st_size > 0
 
