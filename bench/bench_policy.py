@@ -378,10 +378,10 @@ def run_phase(kind: str, modality: str, duration: float, policy: str, work: Path
     rep = _start([sys.executable, __file__, "--replay", modality, "--replay-duration", str(duration + 240),
                   "--replay-prio", str(max(1, prio - 2) if prio else 0)],
                  domain, work / f"replay_{kind}_{modality}.log")  # fmt: skip
-    wit_files = [work / f"witness_{kind}_{modality}_cpu{c}.npy" for c in sorted(os.sched_getaffinity(0))]
+    wit_files = {c: work / f"witness_{kind}_{modality}_cpu{c}.npy" for c in sorted(os.sched_getaffinity(0))}
     wits = [_start([sys.executable, __file__, "--witness", str(duration + 240), "--witness-out", str(f),
-                    "--witness-prio", str(prio), "--witness-cpu", f.stem.rsplit("cpu", 1)[1]],
-                   domain, f.with_suffix(".log")) for f in wit_files]  # fmt: skip
+                    "--witness-prio", str(prio), "--witness-cpu", str(c)], domain, f.with_suffix(".log"))
+            for c, f in wit_files.items()]  # fmt: skip
     load0 = os.getloadavg()[0]
     with StealSampler() as steal:
         if kind == "baseline":
@@ -408,7 +408,7 @@ def run_phase(kind: str, modality: str, duration: float, policy: str, work: Path
             _stop(p)
     if not out.is_file():
         raise RuntimeError(f"{kind} {modality}: no timing log; see {work}")
-    witnesses = [np.load(f) for f in wit_files if f.is_file()]
+    witnesses = [np.load(f) for f in wit_files.values() if f.is_file()]
     row = summarize(str(out), f"{kind}:{modality}", steal, witnesses)
     row["loadavg_1min_start"], row["loadavg_1min_end"] = load0, os.getloadavg()[0]
     return row
