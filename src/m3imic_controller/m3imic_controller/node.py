@@ -371,29 +371,28 @@ class PolicyNode(Node):
     # ------------------------------------------------------------- inputs
     @_locked
     def on_joint_state(self, msg: JointState) -> None:
-        if self._prewarm_lead > 0 and self._tick_due_within(PRECOMPUTE_MARGIN_NS):
-            self._deferred_states.append((self._apply_joint_state, msg, self.now()))  # see _ahead_of_tick
-            return
-        self._apply_joint_state(msg, self.now())
-
-    def _apply_joint_state(self, msg: JointState, now: float) -> None:
-        err = self.ctl.on_joint_state(msg.name, msg.position, msg.velocity, now)
-        if err:
-            self.warn(f"dropped: {err}")
-        self._tick_unticked_instant()
-        if self._prewarm_lead > 0:
-            self._ahead_of_tick()
+        self._apply_or_defer(self._apply_joint_state, msg)
 
     @_locked
     def on_imu(self, msg: Imu) -> None:
+        self._apply_or_defer(self._apply_imu, msg)
+
+    def _apply_or_defer(self, apply, msg) -> None:
+        """Apply a robot-state message now, or (prewarm_lead) right after the tick when it arrives less
+        than PRECOMPUTE_MARGIN before it: see _ahead_of_tick."""
         if self._prewarm_lead > 0 and self._tick_due_within(PRECOMPUTE_MARGIN_NS):
-            self._deferred_states.append((self._apply_imu, msg, self.now()))
+            self._deferred_states.append((apply, msg, self.now()))
             return
-        self._apply_imu(msg, self.now())
+        apply(msg, self.now())
+
+    def _apply_joint_state(self, msg: JointState, now: float) -> None:
+        self._state_applied(self.ctl.on_joint_state(msg.name, msg.position, msg.velocity, now))
 
     def _apply_imu(self, msg: Imu, now: float) -> None:
         o, w = msg.orientation, msg.angular_velocity
-        err = self.ctl.on_imu((o.x, o.y, o.z, o.w), (w.x, w.y, w.z), now)
+        self._state_applied(self.ctl.on_imu((o.x, o.y, o.z, o.w), (w.x, w.y, w.z), now))
+
+    def _state_applied(self, err: str) -> None:
         if err:
             self.warn(f"dropped: {err}")
         self._tick_unticked_instant()

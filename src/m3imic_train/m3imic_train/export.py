@@ -49,6 +49,11 @@ def load_checkpoint(path: str | Path) -> dict:
     return ckpt
 
 
+def _run_and_name(path: Path) -> str:
+    """``run_folder/model_<it>.pt``, as the provenance names a checkpoint (averages may mix runs)."""
+    return f"{path.resolve().parent.name}/{path.name}"
+
+
 def averaged_actor_state(actors: list[tuple[Path, dict[str, torch.Tensor]]],
                          weights: list[float] | None = None) -> dict[str, torch.Tensor]:  # fmt: skip
     """The average of several checkpoints' actor weights and observation-normaliser statistics,
@@ -112,7 +117,7 @@ def actor_from_checkpoint(path: str | Path, average_with: list[str | Path] = (),
     return actor, {"checkpoint": str(path), "iteration": int(ckpt.get("iter", -1)), "config": cfg,
                    "env_steps": None if steps is None else int(steps),
                    # run folder and file: averages may mix runs (a run and its continuation)
-                   "averaged": [f"{p.resolve().parent.name}/{p.name}" for p in averaged],
+                   "averaged": [_run_and_name(p) for p in averaged],
                    "weights": None if weights is None or not averaged else [float(x) for x in weights]}  # fmt: skip
 
 
@@ -127,7 +132,7 @@ def export(checkpoint: str | Path, out: str | Path, average_with: list[str | Pat
     actor, info = actor_from_checkpoint(checkpoint, average_with, weights)
     cfg: TrainConfig = info["config"]
     provenance = {
-        "checkpoint": f"{Path(info['checkpoint']).resolve().parent.name}/{Path(info['checkpoint']).name}",
+        "checkpoint": _run_and_name(Path(info["checkpoint"])),
         "iteration": info["iteration"],
         "dataset": cfg.dataset,
         "clips": cfg.clips,
