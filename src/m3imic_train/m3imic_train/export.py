@@ -177,6 +177,34 @@ def write_warm_start(checkpoint: str | Path, out: str | Path) -> Path:
     return out
 
 
+def actor_state_from_policy(policy: str | Path, template: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """An actor state dict with the weights of an exported policy, to train on from a shipped artifact.
+
+    The artifact holds what acting needs (encoders, proprioception normaliser,
+    actor MLP) but not what training also needs (action noise, decoders,
+    critic): those come from ``template``, the actor part of a warm start or
+    checkpoint. The artifact's metadata is validated first, so a policy made
+    for other robot facts or another observation layout is refused.
+    """
+    try:
+        module, _ = artifact.load_artifact(policy)
+    except artifact.ArtifactError as e:
+        raise ValueError(str(e)) from None
+    out = dict(template)
+    for name, t in module.state_dict().items():
+        head, _, rest = name.partition(".")
+        if head.startswith("enc_"):
+            key = f"autoencoder.encoders.{head[4:]}.{rest}"
+        elif head == "normalizer":
+            key = f"obs_normalizer.{rest}"
+        else:
+            key = name
+        if key not in template or template[key].shape != t.shape:
+            raise ValueError(f"{policy}: parameter {name} ({tuple(t.shape)}) has no match in the training actor")
+        out[key] = t.to(template[key].dtype)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="m3imic-export", description=__doc__.split("\n")[0])
     ap.add_argument("checkpoint", help="model_<it>.pt from m3imic-train, or a run folder (newest checkpoint)")

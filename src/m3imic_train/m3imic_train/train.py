@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import pickle
 import re
 import signal
 import sys
@@ -140,6 +141,9 @@ def parse_config(argv: list[str] | None) -> tuple[TrainConfig, argparse.Namespac
     ap.add_argument("--init-from", metavar="WARM_START",
                     help="start a new run from the weights of a warm-start file (m3imic-export --warm-start): "
                          "actor, autoencoder, critic and normalisers; fresh optimizers, curriculum and counters")  # fmt: skip
+    ap.add_argument("--init-actor-from", metavar="POLICY",
+                    help="with --init-from: take the actor's encoders, normaliser and MLP from this exported policy "
+                         "(e.g. the shipped default.pt), the rest from the warm start")  # fmt: skip
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override any config entry, e.g. --set env.randomize=false")  # fmt: skip
     a = ap.parse_args(argv)
@@ -164,16 +168,37 @@ def parse_config(argv: list[str] | None) -> tuple[TrainConfig, argparse.Namespac
     return TrainConfig.from_dict(d), a
 
 
+def read_warm_start(path: str, policy: str | None = None) -> dict:
+    """The weights ``--init-from`` names, with the actor's from an exported ``policy`` if given;
+    read before anything is written, so that a bad file leaves no run folder behind."""
+    try:
+        warm = torch.load(path, map_location="cpu", weights_only=False)
+        if not isinstance(warm, dict) or "actor_state_dict" not in warm or "critic_state_dict" not in warm:
+            raise ValueError("not a warm-start file (m3imic-export --warm-start): no actor/critic weights")
+    except (OSError, RuntimeError, pickle.UnpicklingError, ValueError) as e:
+        raise ValueError(f"cannot warm-start from {path}: {e}") from None
+    if policy:
+        from m3imic_train.export import actor_state_from_policy
+
+        warm["actor_state_dict"] = actor_state_from_policy(policy, warm["actor_state_dict"])
+    return warm
+
+
 def main(argv: list[str] | None = None) -> int:
     cfg, args = parse_config(argv)
     run_dir = Path(cfg.run_dir)
     ckpt = latest_checkpoint(run_dir) if args.resume else None
+    if args.init_actor_from and not args.init_from:
+        print("m3imic-train: --init-actor-from needs --init-from (the warm start that gives critic and decoders)",
+              file=sys.stderr)  # fmt: skip
+        return 2
     if args.resume and ckpt is None:
         print(f"m3imic-train: --resume given but {run_dir} has no model_*.pt; starting fresh", file=sys.stderr)
     if not args.resume and latest_checkpoint(run_dir) is not None:
         print(f"m3imic-train: {run_dir} already has checkpoints; pass --resume or another --run-dir", file=sys.stderr)
         return 2
     try:
+        warm = None if ckpt is not None or not args.init_from else read_warm_start(args.init_from, args.init_actor_from)
         resolve_device(cfg.device)
         env, lib = build(cfg)
     except (DatasetError, ValueError) as e:
@@ -187,11 +212,11 @@ def main(argv: list[str] | None = None) -> int:
     if ckpt is not None:
         runner.load(str(ckpt))
         print(f"m3imic-train: resumed from {ckpt} at iteration {runner.current_learning_iteration}")
-    elif args.init_from:
+    elif warm is not None:
         try:
-            warm = torch.load(args.init_from, map_location="cpu", weights_only=False)
             runner.alg.load(warm, {"actor": True, "critic": True}, strict=True)
-        except (OSError, KeyError, RuntimeError) as e:
+        except (KeyError, RuntimeError) as e:
+            env.close()
             print(f"m3imic-train: cannot warm-start from {args.init_from}: {e}", file=sys.stderr)
             return 2
         print(f"m3imic-train: weights from {args.init_from} (trained {warm.get('iter', '?')} iterations)")

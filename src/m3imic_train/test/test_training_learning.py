@@ -167,6 +167,26 @@ def test_warm_start_from_half_precision_weights(tmp_path):
     assert (fresh_run - ref).abs().max() > 0.05
     assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "d"), "--init-from", str(tmp_path / "nope.pt")]) == 2
 
+    # training on from a shipped artifact: actor from run a's exported policy, critic from run c's warm start
+    policy = tmp_path / "a.pt"
+    export.export(train.latest_checkpoint(tmp_path / "a"), policy)
+    warm_c = export.write_warm_start(train.latest_checkpoint(tmp_path / "c"), tmp_path / "warm_c.pt")
+    assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "e"), "--init-from", str(warm_c),
+                       "--init-actor-from", str(policy)]) == 0  # fmt: skip
+    e = torch.load(train.latest_checkpoint(tmp_path / "e"), weights_only=False)
+    a = torch.load(train.latest_checkpoint(tmp_path / "a"), weights_only=False)
+    c = torch.load(train.latest_checkpoint(tmp_path / "c"), weights_only=False)
+    for part, key, source, other in (("actor_state_dict", "mlp.0.weight", a, c),
+                                     ("actor_state_dict", "autoencoder.encoders.human.0.weight", a, c),
+                                     ("critic_state_dict", "mlp.0.weight", c, a)):  # fmt: skip
+        assert (e[part][key] - source[part][key]).abs().max() < 0.02, (part, key)
+        assert (e[part][key] - other[part][key]).abs().max() > 0.05, (part, key)
+    # refused: no warm start to give critic and decoders; a file that is not a policy
+    assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "f"), "--init-actor-from", str(policy)]) == 2
+    assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "f"), "--init-from", str(warm_c),
+                       "--init-actor-from", str(warm_c)]) == 2  # fmt: skip
+    assert not (tmp_path / "f").exists()
+
 
 def test_rollout_latent_cache_is_exact(tmp_path):
     """The robot latent stored at act time is what the encoder gives at update time, so reusing it is exact."""
