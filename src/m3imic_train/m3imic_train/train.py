@@ -11,6 +11,7 @@ length, curriculum, steps/s) go to the run folder, with ``config.yaml``.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import pickle
 import re
@@ -144,6 +145,9 @@ def parse_config(argv: list[str] | None) -> tuple[TrainConfig, argparse.Namespac
     ap.add_argument("--init-actor-from", metavar="POLICY",
                     help="with --init-from: take the actor's encoders, normaliser and MLP from this exported policy "
                          "(e.g. the shipped default.pt), the rest from the warm start")  # fmt: skip
+    ap.add_argument("--action-std", type=float, metavar="STD",
+                    help="with --init-from: start with this action noise std (rad, every joint) instead of the "
+                         "warm start's (lowering it 0.42 -> 0.2 made loco_v6; docs/training.md)")  # fmt: skip
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override any config entry, e.g. --set env.randomize=false")  # fmt: skip
     a = ap.parse_args(argv)
@@ -168,9 +172,10 @@ def parse_config(argv: list[str] | None) -> tuple[TrainConfig, argparse.Namespac
     return TrainConfig.from_dict(d), a
 
 
-def read_warm_start(path: str, policy: str | None = None) -> dict:
-    """The weights ``--init-from`` names, with the actor's from an exported ``policy`` if given;
-    read before anything is written, so that a bad file leaves no run folder behind."""
+def read_warm_start(path: str, policy: str | None = None, action_std: float | None = None) -> dict:
+    """The weights ``--init-from`` names, with the actor's from an exported ``policy`` and the action
+    noise set to ``action_std`` if given; read before anything is written, so that a bad file leaves
+    no run folder behind."""
     try:
         warm = torch.load(path, map_location="cpu", weights_only=False)
         if not isinstance(warm, dict) or "actor_state_dict" not in warm or "critic_state_dict" not in warm:
@@ -181,6 +186,12 @@ def read_warm_start(path: str, policy: str | None = None) -> dict:
         from m3imic_train.export import actor_state_from_policy
 
         warm["actor_state_dict"] = actor_state_from_policy(policy, warm["actor_state_dict"])
+    if action_std is not None:
+        key = "distribution.log_std_param"
+        if key not in warm["actor_state_dict"]:
+            raise ValueError(f"cannot set the action std: {path} has no {key} (not a log-std actor)")
+        old = warm["actor_state_dict"][key]
+        warm["actor_state_dict"][key] = torch.full_like(old, math.log(action_std))
     return warm
 
 
@@ -192,13 +203,19 @@ def main(argv: list[str] | None = None) -> int:
         print("m3imic-train: --init-actor-from needs --init-from (the warm start that gives critic and decoders)",
               file=sys.stderr)  # fmt: skip
         return 2
+    if args.action_std is not None and (not args.init_from or not 0.0 < args.action_std < 10.0):
+        print(f"m3imic-train: --action-std {args.action_std}: needs --init-from and a std in (0, 10) rad",
+              file=sys.stderr)  # fmt: skip
+        return 2
     if args.resume and ckpt is None:
         print(f"m3imic-train: --resume given but {run_dir} has no model_*.pt; starting fresh", file=sys.stderr)
     if not args.resume and latest_checkpoint(run_dir) is not None:
         print(f"m3imic-train: {run_dir} already has checkpoints; pass --resume or another --run-dir", file=sys.stderr)
         return 2
     try:
-        warm = None if ckpt is not None or not args.init_from else read_warm_start(args.init_from, args.init_actor_from)
+        warm = None
+        if ckpt is None and args.init_from:
+            warm = read_warm_start(args.init_from, args.init_actor_from, args.action_std)
         resolve_device(cfg.device)
         env, lib = build(cfg)
     except (DatasetError, ValueError) as e:

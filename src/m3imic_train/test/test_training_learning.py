@@ -181,6 +181,14 @@ def test_warm_start_from_half_precision_weights(tmp_path):
                                      ("critic_state_dict", "mlp.0.weight", c, a)):  # fmt: skip
         assert (e[part][key] - source[part][key]).abs().max() < 0.02, (part, key)
         assert (e[part][key] - other[part][key]).abs().max() > 0.05, (part, key)
+    # a new action noise on top of the warm start
+    assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "g"), "--init-from", str(warm_c),
+                       "--action-std", "0.1"]) == 0  # fmt: skip
+    g = torch.load(train.latest_checkpoint(tmp_path / "g"), weights_only=False)["actor_state_dict"]
+    assert torch.allclose(g["distribution.log_std_param"].exp(), torch.tensor(0.1), atol=0.01)
+    assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "f"), "--action-std", "0.1"]) == 2
+    assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "f"), "--init-from", str(warm_c),
+                       "--action-std", "-1"]) == 2  # fmt: skip
     # refused: no warm start to give critic and decoders; a file that is not a policy
     assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "f"), "--init-actor-from", str(policy)]) == 2
     assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "f"), "--init-from", str(warm_c),
