@@ -109,6 +109,29 @@ class M3imicPPO(PPO):
         self.ae_optimizer = torch.optim.Adam(self.ae.parameters(), lr=ae_learning_rate)
         self.ae_max_grad_norm = ae_max_grad_norm
         self.ae_weights = AutoencoderLossWeights(**(ae_weights or {}))
+        #: updates over which both learning rates ramp up from 1/N of their value (0: none); set for warm
+        #: starts, whose fresh Adam moves every weight by about ±lr per step at first (see warm_up_learning_rates)
+        self.lr_warmup_updates = 0
+        self._updates_done = 0
+        self._base_lr = self.learning_rate
+        self._base_ae_lr = ae_learning_rate
+
+    def warm_up_learning_rates(self) -> None:
+        """Cap the learning rates at ``(k+1)/N`` of their set values for the k-th of N first updates.
+
+        A fresh Adam's first steps have size ``lr`` on every weight whatever the gradient (its
+        second-moment estimate starts from one sample): from a trained policy at PPO's 1e-3 one
+        update moved the actor's first layer by 3.7 % and took success from 89.6 to 51.4 %
+        (docs/training.md, session 9). The adaptive schedule still lowers PPO's rate as it likes.
+        """
+        if self._updates_done >= self.lr_warmup_updates:
+            return
+        ramp = (self._updates_done + 1) / self.lr_warmup_updates
+        self.learning_rate = min(self.learning_rate, ramp * self._base_lr)
+        for g in self.optimizer.param_groups:
+            g["lr"] = self.learning_rate
+        for g in self.ae_optimizer.param_groups:
+            g["lr"] = ramp * self._base_ae_lr
 
     def act(self, obs: TensorDict) -> torch.Tensor:
         """PPO's act with the robot latent encoded once and carried along with the observation."""
@@ -122,6 +145,8 @@ class M3imicPPO(PPO):
         threads = torch.get_num_threads()
         if self.update_threads:
             torch.set_num_threads(self.update_threads)
+        self.warm_up_learning_rates()
+        self._updates_done += 1
         try:
             loss_dict = super().update()
             loss_dict.update(self.update_autoencoder(observations))

@@ -40,6 +40,7 @@ class PPOConfig:
     ae_learning_rate: float = 1e-3
     ae_epochs: int = 5  # autoencoder passes over each rollout (method: same as PPO epochs)
     update_threads: int = 0  # torch threads for the update (0: as torch_threads); >1 only on an idle machine
+    warm_start_lr_ramp: int = 50  # after --init-from: updates over which the fresh optimizers' rates ramp up
     ae_mixed_precision: bool = True  # bfloat16 autocast for the AE update where bf16 is native (AVX512-BF16/AMX, GPUs): ~2x
 
 

@@ -236,7 +236,9 @@ def main(argv: list[str] | None = None) -> int:
             env.close()
             print(f"m3imic-train: cannot warm-start from {args.init_from}: {e}", file=sys.stderr)
             return 2
-        print(f"m3imic-train: weights from {args.init_from} (trained {warm.get('iter', '?')} iterations)")
+        runner.alg.lr_warmup_updates = cfg.ppo.warm_start_lr_ramp
+        print(f"m3imic-train: weights from {args.init_from} (trained {warm.get('iter', '?')} iterations); "
+              f"learning rates ramp up over {cfg.ppo.warm_start_lr_ramp} updates")  # fmt: skip
     remaining = cfg.iterations - runner.current_learning_iteration
     if remaining <= 0:
         print(f"m3imic-train: run already has {runner.current_learning_iteration} iterations (target {cfg.iterations})")

@@ -165,6 +165,14 @@ def test_warm_start_from_half_precision_weights(tmp_path):
     fresh_run = torch.load(train.latest_checkpoint(tmp_path / "c"), weights_only=False)["actor_state_dict"][key]
     assert (warm_run - ref).abs().max() < 0.02
     assert (fresh_run - ref).abs().max() > 0.05
+    # the fresh optimizers' rates ramp up: one update moves the warm-started weights far less than
+    # without the ramp (a fresh Adam steps every weight by about ±lr)
+    b = torch.load(train.latest_checkpoint(tmp_path / "b"), weights_only=False)
+    assert b["ae_optimizer_state_dict"]["param_groups"][0]["lr"] == pytest.approx(cfg.ppo.ae_learning_rate / 50)
+    assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "b0"), "--init-from", str(warm),
+                       "--set", "ppo.warm_start_lr_ramp=0"]) == 0  # fmt: skip
+    no_ramp = torch.load(train.latest_checkpoint(tmp_path / "b0"), weights_only=False)["actor_state_dict"][key]
+    assert (warm_run - ref).norm() < 0.2 * (no_ramp - ref).norm()
     assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "d"), "--init-from", str(tmp_path / "nope.pt")]) == 2
 
     # training on from a shipped artifact: actor from run a's exported policy, critic from run c's warm start
