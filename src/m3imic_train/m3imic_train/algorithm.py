@@ -112,7 +112,7 @@ class M3imicPPO(PPO):
         #: updates over which both learning rates ramp up from 1/N of their value (0: none); set for warm
         #: starts, whose fresh Adam moves every weight by about ±lr per step at first (see warm_up_learning_rates)
         self.lr_warmup_updates = 0
-        self._updates_done = 0
+        self._updates_done = 0  # counted while ramping only
         self._base_lr = self.learning_rate
         self._base_ae_lr = ae_learning_rate
 
@@ -132,6 +132,7 @@ class M3imicPPO(PPO):
             g["lr"] = self.learning_rate
         for g in self.ae_optimizer.param_groups:
             g["lr"] = ramp * self._base_ae_lr
+        self._updates_done += 1
 
     def act(self, obs: TensorDict) -> torch.Tensor:
         """PPO's act with the robot latent encoded once and carried along with the observation."""
@@ -146,7 +147,6 @@ class M3imicPPO(PPO):
         if self.update_threads:
             torch.set_num_threads(self.update_threads)
         self.warm_up_learning_rates()
-        self._updates_done += 1
         try:
             loss_dict = super().update()
             loss_dict.update(self.update_autoencoder(observations))
