@@ -22,7 +22,7 @@ from tensordict import TensorDict
 
 from m3imic_core import artifact, layout
 from m3imic_train.config import NETWORK_SIZES, TrainConfig
-from m3imic_train.models import DeployedPolicy, M3imicActor
+from m3imic_train.models import DeployedPolicy, M3imicActor, actor_key
 
 
 def dummy_observations(batch: int = 1) -> TensorDict:
@@ -192,13 +192,7 @@ def actor_state_from_policy(policy: str | Path, template: dict[str, torch.Tensor
         raise ValueError(str(e)) from None
     out = dict(template)
     for name, t in module.state_dict().items():
-        head, _, rest = name.partition(".")
-        if head.startswith("enc_"):
-            key = f"autoencoder.encoders.{head[4:]}.{rest}"
-        elif head == "normalizer":
-            key = f"obs_normalizer.{rest}"
-        else:
-            key = name
+        key = actor_key(name)
         if key not in template or template[key].shape != t.shape:
             raise ValueError(f"{policy}: parameter {name} ({tuple(t.shape)}) has no match in the training actor")
         out[key] = t.to(template[key].dtype)

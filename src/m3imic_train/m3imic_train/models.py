@@ -170,3 +170,15 @@ class DeployedPolicy(nn.Module):
 
     def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
         return self.act(self.encode(window, modality), proprio)
+
+
+def actor_key(deployed_key: str) -> str:
+    """The :class:`M3imicActor` state-dict key that a :class:`DeployedPolicy` key was copied from
+    (kept beside ``DeployedPolicy.__init__``, whose copies it inverts): ``enc_<m>.*`` is
+    ``autoencoder.encoders.<m>.*``, ``normalizer.*`` is ``obs_normalizer.*``, ``mlp.*`` is itself."""
+    head, _, rest = deployed_key.partition(".")
+    if head.startswith("enc_"):
+        return f"autoencoder.encoders.{head[4:]}.{rest}"
+    if head == "normalizer":
+        return f"obs_normalizer.{rest}"
+    return deployed_key
