@@ -13,6 +13,17 @@ minimising each on its own parameters. So this subclass leaves
 the same rollout right after it, with the same epochs / mini-batch split
 and its own Adam. Nothing of rsl-rl is forked.
 
+The method minimises that sum with one optimizer, so the autoencoder learns at
+PPO's adaptive rate; ``ae_lr_schedule="follow_ppo"`` (the default) keeps that:
+each update the autoencoder's Adam gets PPO's current rate times
+``ae_learning_rate / learning_rate``. ``"fixed"`` keeps ``ae_learning_rate``
+whatever PPO does, which is what this project did until session 10 and what
+held the loco runs on a plateau: with PPO's rate at its 1e-5 floor, one
+autoencoder update at 1e-3 moved the actor's action distribution 3-6x as far
+(KL 0.05-0.09) as PPO's own trust-region-limited step (KL 0.013-0.017),
+because the actor reads the robot encoder's latent (docs/training.md,
+session 10).
+
 Two things keep the update cheap on a CPU without changing what is computed:
 
 * the robot latent ``z`` is encoded once per rollout step (in :meth:`act`)
@@ -89,7 +100,7 @@ class M3imicPPO(PPO):
 
     def __init__(self, actor, critic, storage, ae_learning_rate: float = 1e-3, ae_max_grad_norm: float = 1.0,
                  ae_weights: dict | None = None, ae_epochs: int | None = None, update_threads: int = 0,
-                 ae_mixed_precision: bool = False, **kwargs):  # fmt: skip
+                 ae_mixed_precision: bool = False, ae_lr_schedule: str = "follow_ppo", **kwargs):  # fmt: skip
         super().__init__(actor, critic, storage, **kwargs)
         # room for the per-step robot latent in the rollout storage (see act)
         obs = storage.observations
@@ -106,6 +117,8 @@ class M3imicPPO(PPO):
         ae_ids = {id(p) for p in self.ae.parameters()}
         for g in self.optimizer.param_groups:
             g["params"] = [p for p in g["params"] if id(p) not in ae_ids]
+        #: "follow_ppo": the autoencoder's rate is PPO's current rate x ae_learning_rate / learning_rate
+        self.ae_lr_schedule = ae_lr_schedule
         self.ae_optimizer = torch.optim.Adam(self.ae.parameters(), lr=ae_learning_rate)
         self.ae_max_grad_norm = ae_max_grad_norm
         self.ae_weights = AutoencoderLossWeights(**(ae_weights or {}))
@@ -149,6 +162,9 @@ class M3imicPPO(PPO):
         self.warm_up_learning_rates()
         try:
             loss_dict = super().update()
+            if self.ae_lr_schedule == "follow_ppo":
+                for g in self.ae_optimizer.param_groups:
+                    g["lr"] = self.learning_rate * self._base_ae_lr / self._base_lr
             loss_dict.update(self.update_autoencoder(observations))
         finally:
             torch.set_num_threads(threads)

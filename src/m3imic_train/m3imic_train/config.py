@@ -38,10 +38,17 @@ class PPOConfig:
     max_grad_norm: float = 1.0
     init_std: float = 1.0
     ae_learning_rate: float = 1e-3
+    #: "follow_ppo" (the method's one optimizer): the AE's rate is PPO's adaptive rate x ae_learning_rate /
+    #: learning_rate; "fixed": ae_learning_rate throughout (before session 10; let the latent drift, algorithm.py)
+    ae_lr_schedule: str = "follow_ppo"
     ae_epochs: int = 5  # autoencoder passes over each rollout (method: same as PPO epochs)
     update_threads: int = 0  # torch threads for the update (0: as torch_threads); >1 only on an idle machine
     warm_start_lr_ramp: int = 50  # after --init-from: updates over which the fresh optimizers' rates ramp up
     ae_mixed_precision: bool = True  # bfloat16 autocast for the AE update where bf16 is native (AVX512-BF16/AMX, GPUs): ~2x
+
+    def __post_init__(self) -> None:
+        if self.ae_lr_schedule not in ("follow_ppo", "fixed"):
+            raise ValueError(f"ppo.ae_lr_schedule: {self.ae_lr_schedule!r} is not 'follow_ppo' or 'fixed'")
 
 
 @dataclass
@@ -104,6 +111,7 @@ class TrainConfig:
                 "schedule": p.schedule,
                 "desired_kl": p.desired_kl,
                 "ae_learning_rate": p.ae_learning_rate,
+                "ae_lr_schedule": p.ae_lr_schedule,
                 "ae_epochs": p.ae_epochs,
                 "update_threads": p.update_threads,
                 "ae_mixed_precision": p.ae_mixed_precision,

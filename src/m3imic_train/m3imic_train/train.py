@@ -196,7 +196,11 @@ def read_warm_start(path: str, policy: str | None = None, action_std: float | No
 
 
 def main(argv: list[str] | None = None) -> int:
-    cfg, args = parse_config(argv)
+    try:
+        cfg, args = parse_config(argv)
+    except ValueError as e:
+        print(f"m3imic-train: {e}", file=sys.stderr)
+        return 2
     run_dir = Path(cfg.run_dir)
     ckpt = latest_checkpoint(run_dir) if args.resume else None
     if args.init_actor_from and not args.init_from:

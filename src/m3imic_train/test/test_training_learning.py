@@ -168,7 +168,9 @@ def test_warm_start_from_half_precision_weights(tmp_path):
     # the fresh optimizers' rates ramp up: one update moves the warm-started weights far less than
     # without the ramp (a fresh Adam steps every weight by about ±lr)
     b = torch.load(train.latest_checkpoint(tmp_path / "b"), weights_only=False)
-    assert b["ae_optimizer_state_dict"]["param_groups"][0]["lr"] == pytest.approx(cfg.ppo.ae_learning_rate / 50)
+    ppo_lr = b["optimizer_state_dict"]["param_groups"][0]["lr"]
+    assert ppo_lr <= cfg.ppo.learning_rate / 50 * 1.5 + 1e-12  # ramped (the adaptive rule may raise it once)
+    assert b["ae_optimizer_state_dict"]["param_groups"][0]["lr"] == pytest.approx(ppo_lr)  # follows PPO's rate
     assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "b0"), "--init-from", str(warm),
                        "--set", "ppo.warm_start_lr_ramp=0"]) == 0  # fmt: skip
     no_ramp = torch.load(train.latest_checkpoint(tmp_path / "b0"), weights_only=False)["actor_state_dict"][key]
@@ -252,3 +254,32 @@ def test_learner_device_choice(tmp_path, capsys):
         assert train.main(["--config", str(cfg_file)]) == 2
         assert "no CUDA device" in capsys.readouterr().err
         assert not (tmp_path / "run").exists()  # nothing half-written
+
+
+@pytest.mark.parametrize("schedule", ["follow_ppo", "fixed"])
+def test_autoencoder_rate_follows_ppo_or_stays_fixed(tmp_path, schedule):
+    """The method trains PPO and the autoencoder with one optimizer, so the autoencoder follows PPO's
+    adaptive rate (scaled by ae_learning_rate / learning_rate); at a fixed 1e-3 it moved the policy
+    more than PPO did (docs/training.md, session 10)."""
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg = _cfg(ds, tmp_path / "run", 2)
+    cfg.ppo.ae_lr_schedule = schedule
+    cfg.ppo.ae_learning_rate = 5e-4  # half of PPO's 1e-3
+    cfg.ppo.desired_kl = 1e-6  # any step is "too far": the adaptive rule lowers PPO's rate every mini-batch
+    cfg_file = tmp_path / "cfg.yaml"
+    cfg.to_yaml(cfg_file)
+    assert train.main(["--config", str(cfg_file)]) == 0
+    ck = torch.load(train.latest_checkpoint(tmp_path / "run"), weights_only=False)
+    ppo_lr = ck["optimizer_state_dict"]["param_groups"][0]["lr"]
+    ae_lr = ck["ae_optimizer_state_dict"]["param_groups"][0]["lr"]
+    assert ppo_lr < cfg.ppo.learning_rate / 2
+    assert ae_lr == pytest.approx(ppo_lr / 2 if schedule == "follow_ppo" else 5e-4)
+
+
+def test_unknown_autoencoder_rate_schedule_is_refused(tmp_path, capsys):
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg_file = tmp_path / "cfg.yaml"
+    _cfg(ds, tmp_path / "run", 1).to_yaml(cfg_file)
+    assert train.main(["--config", str(cfg_file), "--set", "ppo.ae_lr_schedule=cosine"]) == 2
+    assert "ppo.ae_lr_schedule: 'cosine'" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
