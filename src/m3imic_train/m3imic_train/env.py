@@ -304,6 +304,7 @@ class M3imicEnv:
         self.last_orientation_violation = ori_err > np.deg2rad(45.0)
         self.ever_failed_orientation |= self.last_orientation_violation
         self.last_tracking_state = s  # before resets: for evaluation metrics
+        self.last_failures = fails  # per termination reason, before resets (m3imic-eval counts them)
 
         # the segment the failure happened in (t can have moved past the reset segment)
         seg_of_t = self._segment_of(self.clip, self.t)

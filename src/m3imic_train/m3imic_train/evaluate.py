@@ -15,7 +15,11 @@ starts, two seeds of one policy were 5 points apart). Per episode:
 * E_mpkpe — root-relative mean per-keypoint position error of the 14 tracked
   bodies (mm), averaged over the episode's steps;
 * E_mpjae — mean absolute joint angle error (rad);
-* E_vel — root linear velocity error (m/s).
+* E_vel — root linear velocity error (m/s);
+* failure reason — the first thing that went wrong in a failed episode: a
+  training termination (``anchor_height``, ``orientation`` (projected
+  gravity), ``end_effector_height``, ``anchor_drift`` where configured) or
+  ``orientation_45`` (the success criterion alone).
 
 The policy is the exported artifact (TorchScript), i.e. exactly what the
 policy node runs; the observations are built by the training environment.
@@ -41,6 +45,8 @@ from m3imic_train.motion_library import MotionLibrary
 
 ANCHOR = tracking_metrics.ANCHOR
 OBS_GROUP = {"robot": "ref_robot", "human": "ref_human", "ee": "ref_ee"}
+#: why an episode failed, first reason first (the training terminations, then the 45 deg success test)
+FAILURE_REASONS = ("anchor_height", "orientation", "end_effector_height", "anchor_drift", "orientation_45")
 
 
 @dataclass
@@ -54,6 +60,7 @@ class EpisodeMetrics:
     length_s: np.ndarray
     error_curve_mm: np.ndarray  # (T,) mean mpkpe over running episodes per step
     clip: np.ndarray  # (E,) index of the clip the episode ran on
+    failure: np.ndarray  # (E,) index into FAILURE_REASONS of a failed episode's first reason, -1 if it succeeded
 
     def summary(self, mask: np.ndarray | None = None) -> dict[str, float]:
         """Means over the episodes (those where ``mask`` is true, if given)."""
@@ -67,6 +74,8 @@ class EpisodeMetrics:
             "speed_mps": float(self.speed_mps[m].mean()),
             "ref_speed_mps": float(self.ref_speed_mps[m].mean()),
             "episode_s": float(self.length_s[m].mean()),
+            "failures": {r: int((self.failure[m] == i).sum()) for i, r in enumerate(FAILURE_REASONS)
+                         if (self.failure[m] == i).any()},  # fmt: skip
         }
 
     def per_clip(self, clip_names: list[str]) -> dict[str, dict[str, float]]:
@@ -80,6 +89,7 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
     m_idx = layout.MODALITIES.index(modality)
     active = torch.ones(N, dtype=torch.bool)
     failed = torch.zeros(N, dtype=torch.bool)
+    reason = torch.full((N,), -1, dtype=torch.long)
     sums = {k: torch.zeros(N) for k in ("mpkpe", "mpjae", "vel", "speed", "ref_speed")}
     steps = torch.zeros(N)
     curve = []
@@ -100,6 +110,11 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
             steps += active.float()
             curve.append(float(1000.0 * mpkpe[active].mean()) if active.any() else np.nan)
             ended = dones & active
+            first = active & ~failed
+            for i, r in reversed(list(enumerate(FAILURE_REASONS))):  # the first listed reason wins
+                hit = env.last_orientation_violation if r == "orientation_45" else env.last_failures.get(r)
+                if hit is not None:
+                    reason = torch.where(first & hit, i, reason)
             failed |= ended & ~extras["time_outs"]
             failed |= active & env.last_orientation_violation
             active &= ~dones
@@ -116,6 +131,7 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
         length_s=(steps * env.dt).numpy(),
         error_curve_mm=np.array(curve),
         clip=clip.numpy(),
+        failure=reason.numpy(),
     )
 
 
@@ -178,15 +194,17 @@ def per_clip_table(results: dict) -> str:
             continue
         lines += [f"\n### {split}: per clip\n",
                   "| clip | episodes | " + " | ".join(f"success {m} (%)" for m in mods)
-                  + " | " + " | ".join(f"E_vel {m} (m/s)" for m in mods) + f" | pelvis speed {mods[0]} / reference (m/s) |",
-                  "|---|---|" + "---|" * (2 * len(mods) + 1)]  # fmt: skip
+                  + " | " + " | ".join(f"E_vel {m} (m/s)" for m in mods) + f" | pelvis speed {mods[0]} / reference (m/s) |"
+                  + f" failures {mods[0]}: first reason |",
+                  "|---|---|" + "---|" * (2 * len(mods) + 2)]  # fmt: skip
         clips = per["per_clip"][mods[0]]
         for name in clips:
             rows = [per["per_clip"][m].get(name) for m in mods]
             succ = " | ".join(f"{r['success_pct']:.0f}" if r else "" for r in rows)
             vel = " | ".join(f"{r['vel_mps']:.2f}" if r else "" for r in rows)
             sp = f"{clips[name]['speed_mps']:.2f} / {clips[name]['ref_speed_mps']:.2f}"
-            lines.append(f"| {name} | {clips[name]['episodes']} | {succ} | {vel} | {sp} |")
+            why = ", ".join(f"{r} {k}" for r, k in clips[name].get("failures", {}).items())
+            lines.append(f"| {name} | {clips[name]['episodes']} | {succ} | {vel} | {sp} | {why} |")
     return "\n".join(lines) + "\n"
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+import torch
 
 from m3imic_core import artifact
 from m3imic_train import evaluate
@@ -50,13 +51,39 @@ def test_per_clip_splits_episodes_by_their_clip():
                                 mpjae_rad=np.zeros(4), vel_mps=np.array([0.1, 0.5, 0.2, 0.2]),
                                 speed_mps=np.array([0.3, 0.1, 0.0, 0.5]), ref_speed_mps=np.array([0.4, 0.4, 0.1, 0.6]),
                                 length_s=np.ones(4),
-                                error_curve_mm=np.zeros(3), clip=np.array([1, 1, 0, 2]))  # fmt: skip
+                                error_curve_mm=np.zeros(3), clip=np.array([1, 1, 0, 2]),
+                                failure=np.array([-1, 4, -1, -1]))  # fmt: skip
     per = m.per_clip(["a", "b", "c", "never_started"])
     assert list(per) == ["a", "b", "c"]
+    assert per["b"].pop("failures") == {"orientation_45": 1}
     assert per["b"] == pytest.approx({"episodes": 2, "success_pct": 50.0, "mpkpe_mm": 20.0, "mpjae_rad": 0.0,
                                       "vel_mps": 0.3, "speed_mps": 0.2, "ref_speed_mps": 0.4, "episode_s": 1.0})
     assert m.summary()["episodes"] == 4 and m.summary()["success_pct"] == 75.0
     assert per["a"]["success_pct"] == 100.0 and per["c"]["mpkpe_mm"] == 40.0
+    assert per["a"]["failures"] == {} and m.summary()["failures"] == {"orientation_45": 1}
+
+
+def test_failed_episodes_say_why(tiny):
+    """A policy that throws every joint to its action limit falls: each failed episode names its first
+    reason, each successful one none, and the counts add up to the failures."""
+    from m3imic_core import robot
+    from m3imic_train.env import EnvConfig, M3imicEnv
+    from m3imic_train.motion_library import MotionLibrary
+
+    lib = MotionLibrary.from_folder(tiny, split=None)
+    cfg = EnvConfig().evaluation()
+    cfg.num_envs, cfg.seed = 6, 1
+    env = M3imicEnv(cfg, lib)
+    try:
+        env.reset_at_segments(evaluate.even_segments(lib.num_segments, 6, seed=1))
+        m = evaluate.run_episodes(env, lambda ref, proprio, mod: torch.full((6, robot.NUM_JOINTS), robot.ACTION_CLIP), "robot")
+    finally:
+        env.close()
+    assert not m.success.any()
+    assert ((m.failure >= 0) == ~m.success).all()
+    counts = m.summary()["failures"]
+    assert sum(counts.values()) == 6 and set(counts) <= set(evaluate.FAILURE_REASONS)
+    assert set(counts) & {"anchor_height", "orientation", "end_effector_height"}  # it fell: a training termination
 
 
 def test_even_segments_spread_starts_over_every_segment():
