@@ -72,6 +72,17 @@ def anchor_position(s: TrackingState, sigma: float) -> torch.Tensor:
     return _exp(err, sigma)
 
 
+def end_effector_height(s: TrackingState, sigma: float) -> torch.Tensor:
+    """Height of the feet and wrists against the re-anchored reference's (the bodies and the error
+    of the ``end_effector_height`` termination). Off by default (not in the method's table). Why it
+    is there: in ``body_position`` (σ 0.3, error averaged over 14 bodies) a foot 0.25 m too low costs
+    5 % of the term, so the loco policies kept their feet 0.08-0.15 m up where a jog lifts them to
+    0.3-0.4 m, and that termination (not a fall) ends 93 % of their failed episodes
+    (docs/training.md, session 10)."""
+    err = (s.ref_body_pos_rel[:, TERMINATION_IDX, 2] - s.body_pos[:, TERMINATION_IDX, 2]).square().mean(-1)
+    return _exp(err, sigma)
+
+
 def anchor_orientation(s: TrackingState, sigma: float) -> torch.Tensor:
     err = tr.quat_error_angle(s.ref_body_quat[:, ANCHOR], s.body_quat[:, ANCHOR]).square()
     return _exp(err, sigma)
@@ -129,6 +140,7 @@ REWARD_TERMS: dict[str, tuple] = {
     "joint_limit": (joint_limit, -10.0, 0.0),
     "undesired_contacts": (undesired_contacts, -0.1, 0.0),
     "anchor_position": (anchor_position, 0.0, 0.3),  # off: an option, see anchor_position
+    "end_effector_height": (end_effector_height, 0.0, 0.1),  # off: an option, see end_effector_height
 }
 
 

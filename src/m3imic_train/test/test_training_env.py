@@ -108,6 +108,17 @@ def test_rewards_on_hand_built_errors():
     assert "anchor_position" not in terms.compute_rewards(s, {}, dt=1.0)[1]
     _, parts = terms.compute_rewards(s, {"anchor_position": 0.5}, dt=1.0)
     torch.testing.assert_close(parts["anchor_position"], 0.5 * torch.exp(torch.tensor([-1.0])))
+    # a foot 0.2 m below the reference's: body_position hardly minds, the end-effector term does
+    s = _perfect_state(1)
+    s.body_pos = s.body_pos.clone()
+    s.body_pos[:, robot.TRACKED_BODIES.index("left_ankle_roll_link"), 2] -= 0.2
+    s.reanchor()
+    assert terms.body_position(s, 0.3).item() > 0.96
+    torch.testing.assert_close(terms.end_effector_height(s, 0.1), torch.exp(torch.tensor([-(0.2**2) / 4 / 0.01])))
+    s.body_pos[:, robot.TRACKED_BODIES.index("torso_link"), 2] += 0.2  # not an end effector
+    s.reanchor()
+    torch.testing.assert_close(terms.end_effector_height(s, 0.1), torch.exp(torch.tensor([-(0.2**2) / 4 / 0.01])))
+    assert "end_effector_height" not in terms.compute_rewards(s, {}, dt=1.0)[1]
 
 
 def test_reward_sigmas_override_the_table():
