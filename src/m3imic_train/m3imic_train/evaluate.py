@@ -11,7 +11,12 @@ random`` draws the segments with replacement, as before 2026-12-14 (with 256
 starts, two seeds of one policy were 5 points apart). Per episode:
 
 * success — the root (pelvis) orientation stayed within 45 deg of the
-  reference for the whole episode and no termination fired;
+  reference for the whole episode and no termination fired (``--success
+  strict``, the default); ``--success paper`` applies the paper's criterion
+  alone: the training terminations are off and an episode ends at its first
+  45 deg violation (the shipped policy: 89.6 % strict, 91.8 % paper, the
+  difference being feet kept lower than a jog's; docs/training.md,
+  session 10);
 * E_mpkpe — root-relative mean per-keypoint position error of the 14 tracked
   bodies (mm), averaged over the episode's steps;
 * E_mpjae — mean absolute joint angle error (rad);
@@ -32,6 +37,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,6 +46,7 @@ import numpy as np
 import torch
 
 from m3imic_core import artifact, layout, tracking_metrics
+from m3imic_train import terms
 from m3imic_train.env import EnvConfig, M3imicEnv
 from m3imic_train.motion_library import MotionLibrary
 
@@ -83,8 +90,11 @@ class EpisodeMetrics:
         return {name: self.summary(self.clip == c) for c, name in enumerate(clip_names) if (self.clip == c).any()}
 
 
-def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
-    """One episode per environment from its reset point; returns per-episode metrics."""
+def run_episodes(env: M3imicEnv, policy, modality: str, end_at_violation: bool = False) -> EpisodeMetrics:
+    """One episode per environment from its reset point; returns per-episode metrics.
+
+    ``end_at_violation``: an episode also ends at its first 45 deg orientation violation (else it runs
+    on to a termination, counted failed, so that its errors include what followed)."""
     N = env.num_envs
     m_idx = layout.MODALITIES.index(modality)
     active = torch.ones(N, dtype=torch.bool)
@@ -118,6 +128,8 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
             failed |= ended & ~extras["time_outs"]
             failed |= active & env.last_orientation_violation
             active &= ~dones
+            if end_at_violation:
+                active &= ~env.last_orientation_violation
             if not active.any():
                 break
     n = steps.clamp_min(1)
@@ -136,6 +148,7 @@ def run_episodes(env: M3imicEnv, policy, modality: str) -> EpisodeMetrics:
 
 
 STARTS = ("even", "random")
+SUCCESS = ("strict", "paper")
 
 
 def even_segments(num_segments: int, n: int, seed: int) -> torch.Tensor:
@@ -146,24 +159,29 @@ def even_segments(num_segments: int, n: int, seed: int) -> torch.Tensor:
 
 def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], modalities: list[str],
              num_envs: int = 64, clips: list[str] | None = None, seed: int = 1,
-             base_cfg: EnvConfig | None = None, starts: str = "even") -> dict:  # fmt: skip
+             base_cfg: EnvConfig | None = None, starts: str = "even", success: str = "strict") -> dict:  # fmt: skip
     """Metrics[split][modality] for an artifact; artifact metadata is validated first."""
     if starts not in STARTS:
         raise ValueError(f"starts must be one of {STARTS}, got {starts!r}")
+    if success not in SUCCESS:
+        raise ValueError(f"success must be one of {SUCCESS}, got {success!r}")
     policy, meta = artifact.load_artifact(policy_path)
     results: dict = {"policy": str(policy_path), "provenance": meta.get("provenance", {}), "starts": starts,
-                     "seed": seed, "splits": {}}  # fmt: skip
+                     "success": success, "seed": seed, "splits": {}}  # fmt: skip
     for split in splits:
         lib = MotionLibrary.from_folder(dataset, split=split, names=clips or None)
         results["splits"][split] = {"clips": lib.num_clips, "per_clip": {}}
         for modality in modalities:
             cfg = (base_cfg or EnvConfig()).evaluation()
             cfg.num_envs, cfg.seed = num_envs, seed
+            if success == "paper":  # the 45 deg criterion alone
+                cfg.terminations = terms.TerminationConfig(anchor_height=math.inf, gravity_z=math.inf,
+                                                           end_effector_height=math.inf, anchor_drift=0.0)
             env = M3imicEnv(cfg, lib)
             try:
                 if starts == "even":
                     env.reset_at_segments(even_segments(lib.num_segments, num_envs, seed))
-                m = run_episodes(env, policy, modality)
+                m = run_episodes(env, policy, modality, end_at_violation=success == "paper")
             finally:
                 env.close()
             results["splits"][split][modality] = {**m.summary(), "error_curve_mm": m.error_curve_mm.tolist()}
@@ -240,6 +258,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--starts", choices=STARTS, default="even",
                     help="even: starts spread evenly over the clips' segments (default); random: drawn with replacement")  # fmt: skip
+    ap.add_argument("--success", choices=SUCCESS, default="strict",
+                    help="strict: 45 deg test and no training termination (default); paper: the 45 deg test alone")  # fmt: skip
     ap.add_argument("--out", default="outputs/eval", help="folder for eval.md, eval.json, error.png")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -249,14 +269,15 @@ def main(argv: list[str] | None = None) -> int:
         print(f"m3imic-eval: unknown modalities {bad}; choose from {list(layout.MODALITIES)}", file=sys.stderr)
         return 2
     try:
-        res = evaluate(a.policy, a.dataset, a.splits.split(","), mods, a.num_envs, a.clips, a.seed, starts=a.starts)
+        res = evaluate(a.policy, a.dataset, a.splits.split(","), mods, a.num_envs, a.clips, a.seed, starts=a.starts,
+                       success=a.success)  # fmt: skip
     except (artifact.ArtifactError, ValueError, FileNotFoundError) as e:
         print(f"m3imic-eval: {e}", file=sys.stderr)
         return 2
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(res)
-    starts = f"{a.num_envs} starts per row, {a.starts} (seed {a.seed})"
+    starts = f"{a.num_envs} starts per row, {a.starts} (seed {a.seed}), success: {a.success}"
     (out / "eval.md").write_text(f"# m3imic-eval of {a.policy}\n\n{starts}\n\n{table}{per_clip_table(res)}")
     (out / "eval.json").write_text(json.dumps(res, indent=1))
     plot(res, out / "error.png")

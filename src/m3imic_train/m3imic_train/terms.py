@@ -76,9 +76,9 @@ def end_effector_height(s: TrackingState, sigma: float) -> torch.Tensor:
     """Height of the feet and wrists against the re-anchored reference's (the bodies and the error
     of the ``end_effector_height`` termination). Off by default (not in the method's table). Why it
     is there: in ``body_position`` (σ 0.3, error averaged over 14 bodies) a foot 0.25 m too low costs
-    5 % of the term, so the loco policies kept their feet 0.08-0.15 m up where a jog lifts them to
-    0.3-0.4 m, and that termination (not a fall) ends 93 % of their failed episodes
-    (docs/training.md, session 10)."""
+    5 % of the term, and the loco policies keep their feet 0.03-0.15 m up where a jog lifts them to
+    0.3-0.4 m: that termination, not a fall, is the first reason in 87 % of the shipped policy's
+    failed episodes (docs/training.md, session 10)."""
     err = (s.ref_body_pos_rel[:, TERMINATION_IDX, 2] - s.body_pos[:, TERMINATION_IDX, 2]).square().mean(-1)
     return _exp(err, sigma)
 

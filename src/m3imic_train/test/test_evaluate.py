@@ -39,7 +39,7 @@ def test_eval_writes_overall_and_per_clip_results(tiny, tmp_path):
             if clip == "tiny_0":
                 assert overall["success_pct"] == 100.0 and overall["mpkpe_mm"] < 90.0
     md = (out / "eval.md").read_text()
-    assert "6 starts per row, even (seed 1)" in md
+    assert "6 starts per row, even (seed 1), success: strict" in md
     assert "### train: per clip" in md and "| tiny_0 | 6 |" in md and "success ee (%)" in md
     assert (out / "error.png").stat().st_size > 0
 
@@ -84,6 +84,33 @@ def test_failed_episodes_say_why(tiny):
     counts = m.summary()["failures"]
     assert sum(counts.values()) == 6 and set(counts) <= set(evaluate.FAILURE_REASONS)
     assert set(counts) & {"anchor_height", "orientation", "end_effector_height"}  # it fell: a training termination
+
+    # the paper's criterion alone: no training terminations, the episode ends at the first 45 deg violation
+    import math
+
+    from m3imic_train import terms
+
+    cfg.terminations = terms.TerminationConfig(anchor_height=math.inf, gravity_z=math.inf, end_effector_height=math.inf)
+    env = M3imicEnv(cfg, lib)
+    try:
+        env.reset_at_segments(evaluate.even_segments(lib.num_segments, 6, seed=1))
+        steps_to_clip_end = (env.motions.clip_len[env.clip] - 1 - env.t).numpy()
+        p = evaluate.run_episodes(env, lambda ref, proprio, mod: torch.full((6, robot.NUM_JOINTS), robot.ACTION_CLIP), "robot",
+                                  end_at_violation=True)  # fmt: skip
+    finally:
+        env.close()
+    assert not p.success.any() and p.summary()["failures"] == {"orientation_45": 6}
+    assert (p.length_s / env.dt < steps_to_clip_end).all()  # ended at the violation, not at the clip's end
+
+
+def test_paper_success_option_is_recorded_and_checked(tiny, tmp_path):
+    out = tmp_path / "eval"
+    assert evaluate.main([str(artifact.default_artifact_path()), "--dataset", str(tiny), "--splits", "train",
+                          "--modalities", "robot", "--num-envs", "2", "--success", "paper", "--out", str(out)]) == 0  # fmt: skip
+    assert json.loads((out / "eval.json").read_text())["success"] == "paper"
+    assert "success: paper" in (out / "eval.md").read_text()
+    with pytest.raises(ValueError, match="success must be one of"):
+        evaluate.evaluate(artifact.default_artifact_path(), tiny, ["train"], ["robot"], success="lenient")
 
 
 def test_even_segments_spread_starts_over_every_segment():
