@@ -77,7 +77,7 @@ def end_effector_height(s: TrackingState, sigma: float) -> torch.Tensor:
     of the ``end_effector_height`` termination). Off by default (not in the method's table). Why it
     is there: in ``body_position`` (σ 0.3, error averaged over 14 bodies) a foot 0.25 m too low costs
     5 % of the term, and the loco policies keep their feet 0.03-0.15 m up where a jog lifts them to
-    0.3-0.4 m: that termination, not a fall, is the first reason in 87 % of the shipped policy's
+    0.3-0.4 m: that termination, not a fall, is the first reason in 87 % of the session-8 policy's
     failed episodes (docs/training.md, session 10)."""
     err = (s.ref_body_pos_rel[:, TERMINATION_IDX, 2] - s.body_pos[:, TERMINATION_IDX, 2]).square().mean(-1)
     return _exp(err, sigma)
