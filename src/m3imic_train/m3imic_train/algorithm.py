@@ -17,12 +17,11 @@ The method minimises that sum with one optimizer, so the autoencoder learns at
 PPO's adaptive rate; ``ae_lr_schedule="follow_ppo"`` (the default) keeps that:
 each update the autoencoder's Adam gets PPO's current rate times
 ``ae_learning_rate / learning_rate``. ``"fixed"`` keeps ``ae_learning_rate``
-whatever PPO does, which is what this project did until session 10 and what
-held the loco runs on a plateau: with PPO's rate at its 1e-5 floor, one
-autoencoder update at 1e-3 moved the actor's action distribution 3-6x as far
-(KL 0.05-0.09) as PPO's own trust-region-limited step (KL 0.013-0.017),
-because the actor reads the robot encoder's latent (docs/training.md,
-session 10).
+whatever PPO does, as this project did until session 10: with PPO's rate at
+its 1e-5 floor, one autoencoder update at 1e-3 moved the actor's action
+distribution 2.5-6x as far (KL 0.034-0.090) as PPO's own trust-region-limited
+step (KL 0.013-0.017), because the actor reads the robot encoder's latent
+(``bench/update_policy_shift.py``; docs/training.md, session 10).
 
 Two things keep the update cheap on a CPU without changing what is computed:
 
