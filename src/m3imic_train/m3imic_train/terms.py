@@ -72,6 +72,11 @@ def anchor_position(s: TrackingState, sigma: float) -> torch.Tensor:
     return _exp(err, sigma)
 
 
+def end_effector_height_error(s: TrackingState) -> torch.Tensor:
+    """(N, 4) reference minus robot height (m) of the feet and wrists, reference re-anchored."""
+    return s.ref_body_pos_rel[:, TERMINATION_IDX, 2] - s.body_pos[:, TERMINATION_IDX, 2]
+
+
 def end_effector_height(s: TrackingState, sigma: float) -> torch.Tensor:
     """Height of the feet and wrists against the re-anchored reference's (the bodies and the error
     of the ``end_effector_height`` termination). Off by default (not in the method's table). Why it
@@ -79,8 +84,7 @@ def end_effector_height(s: TrackingState, sigma: float) -> torch.Tensor:
     5 % of the term, and the loco policies keep their feet 0.03-0.15 m up where a jog lifts them to
     0.3-0.4 m: that termination, not a fall, is the first reason in 87 % of the session-8 policy's
     failed episodes (docs/training.md, session 10)."""
-    err = (s.ref_body_pos_rel[:, TERMINATION_IDX, 2] - s.body_pos[:, TERMINATION_IDX, 2]).square().mean(-1)
-    return _exp(err, sigma)
+    return _exp(end_effector_height_error(s).square().mean(-1), sigma)
 
 
 def anchor_orientation(s: TrackingState, sigma: float) -> torch.Tensor:
@@ -185,8 +189,7 @@ def terminations(s: TrackingState, cfg: TerminationConfig) -> dict[str, torch.Te
     g_ref = tr.projected_gravity(s.ref_body_quat[:, ANCHOR])[:, 2]
     g_rob = tr.projected_gravity(s.body_quat[:, ANCHOR])[:, 2]
     tilt = (g_ref - g_rob).abs() > cfg.gravity_z
-    ee_h = (s.ref_body_pos_rel[:, TERMINATION_IDX, 2] - s.body_pos[:, TERMINATION_IDX, 2]).abs()
-    ee = (ee_h > cfg.end_effector_height).any(-1)
+    ee = (end_effector_height_error(s).abs() > cfg.end_effector_height).any(-1)
     out = {"anchor_height": anchor_h, "orientation": tilt, "end_effector_height": ee}
     if cfg.anchor_drift > 0.0:
         drift = torch.linalg.norm(s.ref_body_pos[:, ANCHOR, :2] - s.body_pos[:, ANCHOR, :2], dim=-1)

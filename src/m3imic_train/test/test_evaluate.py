@@ -63,22 +63,36 @@ def test_per_clip_splits_episodes_by_their_clip():
     assert per["a"]["failures"] == {} and m.summary()["failures"] == {"orientation_45": 1}
 
 
+def _episodes_at_the_action_limit(lib, cfg, end_at_violation=False):
+    """Six episodes of a policy that throws every joint to its action limit, and each one's steps to
+    its clip's end."""
+    from m3imic_core import robot
+    from m3imic_train.env import M3imicEnv
+
+    env = M3imicEnv(cfg, lib)
+    try:
+        env.reset_at_segments(evaluate.even_segments(lib.num_segments, 6, seed=1))
+        steps_to_clip_end = (env.motions.clip_len[env.clip] - 1 - env.t).numpy()
+        limit = torch.full((6, robot.NUM_JOINTS), robot.ACTION_CLIP)
+        m = evaluate.run_episodes(env, lambda ref, proprio, mod: limit, "robot", end_at_violation=end_at_violation)
+    finally:
+        env.close()
+    return m, steps_to_clip_end, env.dt
+
+
 def test_failed_episodes_say_why(tiny):
     """A policy that throws every joint to its action limit falls: each failed episode names its first
     reason, each successful one none, and the counts add up to the failures."""
-    from m3imic_core import robot
-    from m3imic_train.env import EnvConfig, M3imicEnv
+    import math
+
+    from m3imic_train import terms
+    from m3imic_train.env import EnvConfig
     from m3imic_train.motion_library import MotionLibrary
 
     lib = MotionLibrary.from_folder(tiny, split=None)
     cfg = EnvConfig().evaluation()
     cfg.num_envs, cfg.seed = 6, 1
-    env = M3imicEnv(cfg, lib)
-    try:
-        env.reset_at_segments(evaluate.even_segments(lib.num_segments, 6, seed=1))
-        m = evaluate.run_episodes(env, lambda ref, proprio, mod: torch.full((6, robot.NUM_JOINTS), robot.ACTION_CLIP), "robot")
-    finally:
-        env.close()
+    m, _, _ = _episodes_at_the_action_limit(lib, cfg)
     assert not m.success.any()
     assert ((m.failure >= 0) == ~m.success).all()
     counts = m.summary()["failures"]
@@ -86,21 +100,10 @@ def test_failed_episodes_say_why(tiny):
     assert set(counts) & {"anchor_height", "orientation", "end_effector_height"}  # it fell: a training termination
 
     # the paper's criterion alone: no training terminations, the episode ends at the first 45 deg violation
-    import math
-
-    from m3imic_train import terms
-
     cfg.terminations = terms.TerminationConfig(anchor_height=math.inf, gravity_z=math.inf, end_effector_height=math.inf)
-    env = M3imicEnv(cfg, lib)
-    try:
-        env.reset_at_segments(evaluate.even_segments(lib.num_segments, 6, seed=1))
-        steps_to_clip_end = (env.motions.clip_len[env.clip] - 1 - env.t).numpy()
-        p = evaluate.run_episodes(env, lambda ref, proprio, mod: torch.full((6, robot.NUM_JOINTS), robot.ACTION_CLIP), "robot",
-                                  end_at_violation=True)  # fmt: skip
-    finally:
-        env.close()
+    p, steps_to_clip_end, dt = _episodes_at_the_action_limit(lib, cfg, end_at_violation=True)
     assert not p.success.any() and p.summary()["failures"] == {"orientation_45": 6}
-    assert (p.length_s / env.dt < steps_to_clip_end).all()  # ended at the violation, not at the clip's end
+    assert (p.length_s / dt < steps_to_clip_end).all()  # ended at the violation, not at the clip's end
 
 
 def test_paper_success_option_is_recorded_and_checked(tiny, tmp_path):
