@@ -32,13 +32,15 @@ Two things keep the update cheap on a CPU without changing what is computed:
   moves after the PPO epochs.
 * ``ae_mixed_precision`` runs the autoencoder's forward/backward under
   bfloat16 autocast (fp32 master weights and Adam state), about 2x faster
-  GEMMs on CPUs with AVX512-BF16/AMX; PPO itself stays fp32 (its
+  GEMMs on CPUs with AVX512-BF16/AMX, and only where a timing of both says
+  bf16 is faster (:func:`bf16_is_fast`); PPO itself stays fp32 (its
   importance ratio is sensitive to log-prob error) unless rsl-rl's own
   ``use_mixed_precision`` is asked for.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 import torch
@@ -81,14 +83,29 @@ def autoencoder_losses(
     return total, parts
 
 
-def bf16_is_fast(device: str) -> bool:
-    """Whether bfloat16 GEMMs run natively here (emulated bf16 on an older CPU is slower than fp32)."""
+def gemm_seconds(dtype: torch.dtype, n: int = 512, reps: int = 6, clock=time.perf_counter) -> float:
+    """Best time of one (n x n) @ (n x n) product in ``dtype`` on the CPU (first call discarded)."""
+    a = torch.randn(n, n).to(dtype)
+    b = torch.randn(n, n).to(dtype)
+    a @ b
+    best = float("inf")
+    for _ in range(reps):
+        t0 = clock()
+        a @ b
+        best = min(best, clock() - t0)
+    return best
+
+
+def bf16_is_fast(device: str, min_speedup: float = 1.2, timer=gemm_seconds) -> bool:
+    """Whether bfloat16 GEMMs are faster than fp32 here, by measuring them.
+
+    ``torch.ops.mkldnn._is_mkldnn_bf16_supported()`` says yes on CPUs that only emulate bf16
+    (AVX512F without AVX512-BF16): there bf16 GEMMs ran at 34 GFLOP/s against fp32's 169 and the
+    training loop at a third of its fp32 speed. So the answer is a timing of both (~20 ms).
+    """
     if torch.device(device).type == "cuda":
         return torch.cuda.is_bf16_supported()
-    try:
-        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):
-        return False
+    return timer(torch.float32) / timer(torch.bfloat16) >= min_speedup
 
 
 class M3imicPPO(PPO):
@@ -187,6 +204,10 @@ class M3imicPPO(PPO):
                 for k, v in parts.items():
                     sums[k] = sums.get(k, 0.0) + float(v.detach())
                 count += 1
+        # The encoders are submodules of the actor: gradients left on them would count in rsl-rl's
+        # clip over actor.parameters() in the next PPO update (PPO's optimizer never zeroes them) and
+        # shrink every PPO step.
+        self.ae_optimizer.zero_grad(set_to_none=True)
         return {k: v / count for k, v in sums.items()}
 
     def save(self) -> dict:

@@ -13,7 +13,7 @@ runs, and returned as an rsl-rl ``TensorDict`` with the groups
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 import torch
@@ -30,13 +30,26 @@ from m3imic_train.physics import MujocoRolloutBackend, PhysicsBackend, Randomiza
 
 @dataclass
 class ResetNoise:
-    """Uniform noise on the reference state used for reset (method values)."""
+    """Uniform noise on the reference state used for reset.
+
+    Pose noise: the method's values. Root-velocity noise: BeyondMimic's and the authors' (the
+    method's paper gives none); a robot reset at exactly the reference's speed never learns to
+    catch up with a reference that is faster than it is, which is the start-from-rest case.
+    """
 
     xy: float = 0.05  # m
     z: float = 0.01  # m
     roll_pitch: float = 0.1  # rad
     yaw: float = 0.2  # rad
     joints: float = 0.1  # rad
+    lin_xy: float = 0.5  # m/s, world frame
+    lin_z: float = 0.2  # m/s
+    ang_roll_pitch: float = 0.52  # rad/s
+    ang_yaw: float = 0.78  # rad/s
+
+    @classmethod
+    def off(cls) -> "ResetNoise":
+        return cls(**{f.name: 0.0 for f in fields(cls)})
 
 
 @dataclass
@@ -76,7 +89,7 @@ class EnvConfig:
     def evaluation(self) -> "EnvConfig":
         """The same task with curriculum, randomisation, noise and pushes off."""
         c = EnvConfig(**{**asdict(self)})
-        c.reset_noise = ResetNoise(0, 0, 0, 0, 0)
+        c.reset_noise = ResetNoise.off()
         c.pushes = PushConfig(**asdict(self.pushes))
         c.curriculum = CurriculumConfig(**{**asdict(self.curriculum), "enabled": False})
         c.terminations = terms.TerminationConfig(**asdict(self.terminations))
@@ -220,8 +233,13 @@ class M3imicEnv:
         lim = torch.as_tensor(robot.JOINT_LIMITS, dtype=torch.float32)
         q = (m.joint_pos[f] + self._uniform((n, 29), nz.joints)).clamp(lim[:, 0], lim[:, 1])
         # free-joint velocity: linear in world, angular in the body frame
-        lin = m.body_lin_vel_w[f, terms.ANCHOR]
-        ang_b = tr.quat_apply_inverse(root_quat, m.body_ang_vel_w[f, terms.ANCHOR])
+        lin = m.body_lin_vel_w[f, terms.ANCHOR].clone()
+        lin[:, :2] += self._uniform((n, 2), nz.lin_xy)
+        lin[:, 2] += self._uniform((n,), nz.lin_z)
+        ang_w = m.body_ang_vel_w[f, terms.ANCHOR] + torch.stack(
+            [self._uniform((n,), nz.ang_roll_pitch), self._uniform((n,), nz.ang_roll_pitch),
+             self._uniform((n,), nz.ang_yaw)], -1)  # fmt: skip
+        ang_b = tr.quat_apply_inverse(root_quat, ang_w)
         qpos = torch.cat([root_pos, root_quat, q], -1).double().numpy()
         qvel = torch.cat([lin, ang_b, m.joint_vel[f]], -1).double().numpy()
         self.backend.set_state(env_ids.numpy(), qpos, qvel)

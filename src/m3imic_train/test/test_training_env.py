@@ -211,3 +211,19 @@ def test_targets_are_clamped_to_the_soft_limits_as_the_node_does(tmp_path, clamp
     want = np.minimum(unclamped, hi) if clamp else unclamped
     np.testing.assert_allclose(sent[0], np.broadcast_to(want, (2, 29)), rtol=1e-6, atol=1e-6)
     assert (sent[0] > hi + 0.1).any() != clamp
+
+
+def test_reset_root_velocity_noise(dataset):
+    """Resets draw the root velocity around the reference's (BeyondMimic's ranges), so the policy sees
+    being slower or faster than its reference; the evaluation turns it off."""
+    from m3imic_train.env import ResetNoise
+
+    lib = MotionLibrary.from_folder(dataset, split=None)
+    noise = ResetNoise(**{**vars(ResetNoise.off()), "lin_xy": 0.5, "lin_z": 0.2})
+    e = M3imicEnv(EnvConfig(num_envs=64, randomize=False, reset_noise=noise), lib)
+    f = lib.frame_index(e.clip, e.t)
+    dv = torch.from_numpy(e.backend.qvel[:, :3]).float() - lib.body_lin_vel_w[f, terms.ANCHOR]
+    assert dv[:, :2].abs().max() <= 0.5 + 1e-5 and dv[:, :2].abs().max() > 0.3
+    assert dv[:, 2].abs().max() <= 0.2 + 1e-5 and dv[:, 2].abs().max() > 0.1
+    e.close()
+    assert all(v == 0.0 for v in vars(EnvConfig().evaluation().reset_noise).values())

@@ -283,3 +283,32 @@ def test_unknown_autoencoder_rate_schedule_is_refused(tmp_path, capsys):
     assert train.main(["--config", str(cfg_file), "--set", "ppo.ae_lr_schedule=cosine"]) == 2
     assert "ppo.ae_lr_schedule: 'cosine'" in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
+
+
+def test_autoencoder_gradients_do_not_reach_the_next_ppo_clip(tmp_path):
+    """The encoders are actor submodules and PPO's optimizer never zeroes them: gradients left by the
+    autoencoder update would count in rsl-rl's norm clip over actor.parameters() and shrink PPO's step."""
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg = _cfg(ds, tmp_path / "run", 1)
+    env, _ = train.build(cfg)
+    alg = train.M3imicRunner(env, cfg, None).alg
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(cfg.ppo.num_steps_per_env):
+            obs, rew, dones, extras = env.step(alg.act(obs))
+            alg.process_env_step(obs, rew, dones, extras)
+        alg.compute_returns(obs)
+    alg.update()
+    ae_ids = {id(p) for p in alg.ae.parameters()}
+    assert ae_ids <= {id(p) for p in alg.actor.parameters()}  # why it matters: they are in the clipped set
+    assert all(p.grad is None for p in alg.ae.parameters())
+    env.close()
+
+
+def test_bf16_is_used_only_where_it_measures_faster():
+    from m3imic_train.algorithm import bf16_is_fast
+
+    emulated = {torch.float32: 1.0, torch.bfloat16: 5.0}  # seconds per GEMM: bf16 emulated, 5x slower
+    native = {torch.float32: 1.0, torch.bfloat16: 0.5}
+    assert not bf16_is_fast("cpu", timer=emulated.__getitem__)
+    assert bf16_is_fast("cpu", timer=native.__getitem__)
