@@ -1,18 +1,18 @@
 """The exported policy and the joint command it turns into.
 
-``PolicyRunner`` loads an artifact (:mod:`m3imic_core.artifact`, refused
-with a message naming every field that differs from this robot), runs
-``forward(window, proprio, modality)`` — or, for an artifact that exports
-``act`` (metadata ``interface.methods``), ``encode(window, modality)`` once
-per reference window and ``act(latent, proprio)`` per tick: the same
-numbers, checked at load — and composes the low-level command:
-``q* = default + scale * clip(action, +/- clip)`` clamped to the soft joint
-limits, ``kp``/``kd`` from the artifact's metadata. The network runs in
-NumPy (:class:`m3imic_core.numpy_policy.NumpyPolicy`, about half the time of
-a TorchScript call at batch 1) when the artifact is a ``DeployedPolicy`` and
-the twin gives its numbers on random inputs at load; otherwise, or with
-``backend="torch"``, in TorchScript (``backend_note`` says why). Nothing that is not
-finite ever leaves here: a non-finite policy output raises
+``PolicyRunner`` loads an artifact (:mod:`m3imic_core.artifact`: data only,
+an optional SHA-256 pin checked first, the metadata validated — refused with
+a message naming every field that differs from this robot — before a weight
+is read), rebuilds the network from code, runs ``encode(window, modality)``
+once per reference window and ``act(latent, proprio)`` per tick (or
+``forward`` when asked: the same numbers), and composes the low-level
+command: ``q* = default + scale * clip(action, +/- clip)`` clamped to the
+soft joint limits, ``kp``/``kd`` from the artifact's metadata. The network
+runs in NumPy (:class:`m3imic_core.numpy_policy.NumpyPolicy`, about half the
+time of a torch call at batch 1) after it has given the torch twin's numbers
+on random inputs at load; with ``backend="torch"`` in
+:class:`m3imic_core.torch_policy.TorchPolicy`. Nothing that is not finite
+ever leaves here: a non-finite policy output raises
 :class:`PolicyOutputError` (the controller then holds its previous action),
 and every command is checked with :func:`m3imic_core.pd.validate_command`.
 """
@@ -27,11 +27,12 @@ from threadpoolctl import threadpool_limits
 
 from m3imic_core import artifact, layout, robot
 from m3imic_core.numpy_policy import LayoutError, NumpyPolicy
+from m3imic_core.torch_policy import TorchPolicy
 from m3imic_core.pd import MAX_KD, MAX_KP, JointCommand, validate_command
 
 MODALITY_INDEX = {m: i for i, m in enumerate(layout.MODALITIES)}
 BACKENDS = ("numpy", "torch")
-#: the NumPy twin must give TorchScript's actions within this (float32 rounding: measured < 1e-6)
+#: the NumPy twin must give the torch network's actions within this (float32 rounding: measured < 1e-6)
 TWIN_TOLERANCE = 1e-4
 
 
@@ -68,17 +69,17 @@ def resolve_policy_path(policy: str) -> Path:
 class PolicyRunner:
     """A validated policy artifact plus the robot facts from its metadata."""
 
-    def __init__(self, module, metadata: dict, source: str = "policy", use_act: bool = True):
-        self.module = module
-        # the network runs in TorchScript unless load() has checked a NumPy twin and set it here
+    def __init__(self, net: TorchPolicy, metadata: dict, source: str = "policy", use_act: bool = True):
+        #: the torch network (always built: the reference the NumPy twin is checked against)
+        self.net = net
+        # the network runs in torch unless load() has checked a NumPy twin and set it here
         self.twin: NumpyPolicy | None = None
         self.backend = "torch"
         self.backend_note = ""
         self.metadata = metadata
         self.source = source
-        # encode-once + act-per-tick when the artifact declares act (and the module has it); else forward
-        methods = artifact.interface_methods(metadata)
-        self.use_act = bool(use_act) and "act" in methods and callable(getattr(module, "act", None))
+        #: encode once per window + act per tick; False: forward per tick (tests compare the two)
+        self.use_act = bool(use_act)
         r = metadata["robot"]
         self.joint_names = tuple(r["joint_names"])
         self.default = _frozen(r["default_joint_pos"])
@@ -94,20 +95,15 @@ class PolicyRunner:
         validate_command(JointCommand(self.default, self._zero, self._zero, self.kp, self.kd))
 
     @classmethod
-    def load(cls, path: str | Path, num_threads: int = 1, freeze: bool = True, use_act: bool = True,
-             backend: str = "numpy") -> "PolicyRunner":
-        """Load and validate ``path`` (raises ``ArtifactError`` naming what differs).
+    def load(cls, path: str | Path, num_threads: int = 1, use_act: bool = True, backend: str = "numpy",
+             sha256: str = "") -> "PolicyRunner":  # fmt: skip
+        """Load and validate ``path`` (raises ``ArtifactError`` saying what is wrong).
 
-        ``backend`` "numpy" runs the network in the NumPy twin when the artifact's layout allows it
-        and the twin gives its numbers (:meth:`check_twin`), else in TorchScript; "torch" always in
-        TorchScript.
-
-        ``freeze`` inlines the weights into the graph (``torch.jit.freeze``):
-        same arithmetic, less interpreter work per call; ``encode`` / ``act``
-        are kept (freezing keeps only ``forward`` unless told). ``use_act``
-        False runs ``forward`` per tick even when the artifact has ``act``
-        (the path of old artifacts; tests compare the two).
+        ``sha256`` (hex, optional) pins the file's hash. ``backend`` "numpy" runs the network in the
+        NumPy twin when it gives the torch network's numbers (:meth:`check_twin`), "torch" in torch.
         """
+        if backend not in BACKENDS:
+            raise ValueError(f"backend {backend!r}: one of {', '.join(BACKENDS)}")
         if num_threads > 0:
             torch.set_num_threads(num_threads)  # one thread: lowest, steadiest latency at batch 1
             # and as many for NumPy's BLAS, which runs the twin: OpenBLAS splits a matrix-vector product
@@ -115,36 +111,27 @@ class PolicyRunner:
             # worker at normal priority, starved by other processes, stalls a real-time tick (measured:
             # 250 missed ticks in 5 min for human only, against 0-2 for the smaller encoders)
             threadpool_limits(limits=num_threads, user_api="blas")
-        if backend not in BACKENDS:
-            raise ValueError(f"backend {backend!r}: one of {', '.join(BACKENDS)}")
-        module, meta = artifact.load_artifact(path)
-        for p in module.parameters():
-            p.requires_grad_(False)  # no autograd bookkeeping at run time
-        twin, note = None, "backend torch requested"
-        if backend == "numpy":
-            try:  # from the unfrozen module: freezing inlines the weights and leaves no state_dict
-                twin, note = NumpyPolicy.from_module(module), ""
-            except LayoutError as e:
-                note = f"not a DeployedPolicy layout ({e}); running TorchScript"
-        if freeze:
-            keep = [m for m in artifact.module_methods(module) if m != "forward"]
-            try:
-                module = torch.jit.freeze(module.eval(), preserved_attrs=keep)
-            except Exception:  # noqa: BLE001 - an unfreezable module still runs unfrozen
-                pass
-        runner = cls(module, meta, str(path), use_act=use_act)
+        weights, meta = artifact.load_weights(path, sha256_pin=sha256)
+        eps = meta["network"]["normalizer_eps"]  # validated by load_weights
+        try:
+            net = TorchPolicy.from_weights(weights, eps)
+        except LayoutError as e:
+            raise artifact.ArtifactError(f"{path}: {e}") from None
+        runner = cls(net, meta, str(path), use_act=use_act)
         runner.check_io()
-        if twin is not None:
+        note = "backend torch requested"
+        if backend == "numpy":
+            twin = NumpyPolicy.from_weights(weights, eps)
             diff = runner.check_twin(twin)
             if diff > TWIN_TOLERANCE:
-                note = f"the NumPy twin differs from TorchScript by {diff:.2g} (> {TWIN_TOLERANCE}); running TorchScript"
+                note = f"the NumPy twin differs from torch by {diff:.2g} (> {TWIN_TOLERANCE}); running torch"
             else:
-                runner.twin, runner.backend = twin, "numpy"
+                runner.twin, runner.backend, note = twin, "numpy", ""
         runner.backend_note = note
         return runner
 
     def check_twin(self, twin: NumpyPolicy, trials: int = 4) -> float:
-        """Largest |action| difference between ``twin`` and the TorchScript module, over random windows and
+        """Largest |action| difference between ``twin`` and the torch network, over random windows and
         proprioceptions of every modality (both paths: forward, and act on encode)."""
         gen = torch.Generator().manual_seed(1)
         worst = 0.0
@@ -153,7 +140,7 @@ class PolicyRunner:
                 w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
                 p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
                 with torch.no_grad():
-                    expected = self.module(w, p, i).numpy()
+                    expected = self.net(w, p, i).numpy()
                 got = twin.act(twin.encode(w.numpy(), i), p.numpy())
                 if got.shape != expected.shape:
                     return float("inf")
@@ -161,37 +148,16 @@ class PolicyRunner:
         return worst
 
     def check_io(self) -> None:
-        """One dry run per modality: the module must map the real sizes to 29 actions, and with ``act``
-        ``act(encode(w, m), p)`` must give forward's numbers exactly (a random window and proprioception),
-        so that which path runs can never change a command."""
-        gen = torch.Generator().manual_seed(0)
+        """One dry run per modality: the network must map the real sizes to 29 finite actions."""
         for m, i in MODALITY_INDEX.items():
             w = torch.zeros(1, layout.WINDOW_DIMS[m])
             p = torch.zeros(1, layout.PROPRIOCEPTION_DIM)
-            try:
-                with torch.no_grad():
-                    a = self.module(w, p, i)
-            except Exception as e:
-                raise artifact.ArtifactError(f"{self.source}: forward() fails for modality {m!r}: {e}") from None
-            if tuple(a.shape) != (1, robot.NUM_JOINTS):
+            with torch.no_grad():
+                a = self.net(w, p, i)
+            if tuple(a.shape) != (1, robot.NUM_JOINTS) or not torch.isfinite(a).all():
                 raise artifact.ArtifactError(
-                    f"{self.source}: forward() returns shape {tuple(a.shape)} for modality {m!r}, "
-                    f"expected (1, {robot.NUM_JOINTS})"
-                )
-            if not self.use_act:
-                continue
-            w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
-            p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
-            try:
-                with torch.no_grad():
-                    expected = self.module(w, p, i)
-                    got = self.module.act(self.module.encode(w, i), p)
-            except Exception as e:
-                raise artifact.ArtifactError(f"{self.source}: encode()/act() fail for modality {m!r}: {e}") from None
-            if tuple(got.shape) != tuple(expected.shape) or not torch.equal(got, expected):
-                raise artifact.ArtifactError(
-                    f"{self.source}: act(encode(window, {i}), proprio) differs from forward(window, proprio, {i}) "
-                    f"for modality {m!r}; the artifact's act() is not its forward pass"
+                    f"{self.source}: the network gives {tuple(a.shape)} for modality {m!r}, "
+                    f"expected (1, {robot.NUM_JOINTS}) finite actions"
                 )
 
     # ---------------------------------------------------------------- run
@@ -200,7 +166,7 @@ class PolicyRunner:
         if self.twin is not None:
             return self._checked(self.twin.forward(_np(window), _np(proprio), MODALITY_INDEX[modality]))
         with torch.no_grad():
-            a = self.module(window, proprio, MODALITY_INDEX[modality])
+            a = self.net(window, proprio, MODALITY_INDEX[modality])
         return self._checked(a)
 
     def encode(self, window: torch.Tensor, modality: str) -> torch.Tensor:
@@ -208,14 +174,14 @@ class PolicyRunner:
         if self.twin is not None:
             return self.twin.encode(_np(window), MODALITY_INDEX[modality])
         with torch.no_grad():
-            return self.module.encode(window, MODALITY_INDEX[modality])
+            return self.net.encode(window, MODALITY_INDEX[modality])
 
     def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> np.ndarray:
         """Raw action from a latent of :meth:`encode` — ``infer``'s numbers; raises :class:`PolicyOutputError`."""
         if self.twin is not None:
             return self._checked(self.twin.act(latent, _np(proprio)))
         with torch.no_grad():
-            a = self.module.act(latent, proprio)
+            a = self.net.act(latent, proprio)
         return self._checked(a)
 
     def _checked(self, a) -> np.ndarray:

@@ -1,26 +1,21 @@
 """Test helpers: a random-weights policy artifact with the real interface and sizes,
 and reference messages built from arrays.
 
-``make_test_artifact`` writes what ``m3imic-export`` writes — a TorchScript
-module ``forward(window (1, D_m), proprio (1, 96), modality) -> (1, 29)``,
-``encode(window, modality) -> (1, 64)`` and ``act(latent, proprio) -> (1, 29)``
-(``forward == act(encode(...))``) with the real encoder / actor sizes
-(in → 512 → 256 → 128 → 64 latent; [z ‖ 96] → 512 → 256 → 128 → 29, ELU)
-and complete metadata — so tests and the benchmark exercise the node
-exactly as a trained policy would, without one existing yet.
-``action_gain`` scales the output (small = calm robot); ``modality_offset``
-adds ``offset * (modality - 1)`` to every action, which makes the three
-modalities' commands clearly different (used to test that a modality switch
-blends instead of jumping): as ``act`` has no modality argument, the
-encoder then writes ``modality - 1`` into the last latent component and
-``act`` adds ``offset *`` that component. ``legacy=True`` writes an
-artifact as exported before ``act`` existed (``forward`` and ``encode``
-only, no ``interface`` entry in the metadata), to test the fallback.
+``make_test_artifact`` writes what ``m3imic-export`` writes — the weights of
+a ``DeployedPolicy`` with the real encoder / actor sizes (in → 512 → 256 →
+128 → 64 latent; [z ‖ 96] → 512 → 256 → 128 → 29, ELU) and complete
+metadata — so tests and the benchmark exercise the node exactly as a trained
+policy would. ``action_gain`` scales the output (small = calm robot).
+``modality_offset`` makes the three modalities' commands clearly different
+(used to test that a modality switch blends instead of jumping) with plain
+layers: each encoder's last latent component is the constant ``modality -
+1``, the actor carries it, shifted by +2 to stay positive through the ELUs,
+on its first hidden unit of every layer, and the output adds ``offset *``
+that component to every action.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -29,69 +24,48 @@ from torch import nn
 
 from m3imic_core import artifact, layout, robot
 from m3imic_core import rotations as rot
+from m3imic_core.numpy_policy import ENCODERS
 
 
-def _mlp(sizes: list[int]) -> nn.Sequential:
-    layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-        layers.append(nn.Linear(a, b))
-        if i < len(sizes) - 2:
-            layers.append(nn.ELU())
-    return nn.Sequential(*layers)
+def _linear_stack(name: str, sizes: list[int]) -> dict[str, np.ndarray]:
+    """torch's default Linear initialisation, as a ``<name>.<2k>.weight/bias`` state dict."""
+    out = {}
+    for k, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+        lin = nn.Linear(a, b)
+        out[f"{name}.{2 * k}.weight"] = lin.weight.detach().numpy().copy()
+        out[f"{name}.{2 * k}.bias"] = lin.bias.detach().numpy().copy()
+    return out
 
 
-class RandomPolicy(nn.Module):
-    """Encoders per modality + actor, random weights, the artifact's interface."""
-
-    def __init__(self, hidden: tuple[int, ...], action_gain: float, modality_offset: float):
-        super().__init__()
-        z = layout.LATENT_DIM
-        self.enc_robot = _mlp([layout.WINDOW_DIMS["robot"], *hidden, z])
-        self.enc_human = _mlp([layout.WINDOW_DIMS["human"], *hidden, z])
-        self.enc_ee = _mlp([layout.WINDOW_DIMS["ee"], *hidden, z])
-        self.actor = _mlp([z + layout.PROPRIOCEPTION_DIM, *hidden, robot.NUM_JOINTS])
-        self.register_buffer("obs_mean", torch.zeros(layout.PROPRIOCEPTION_DIM))
-        self.register_buffer("obs_std", torch.ones(layout.PROPRIOCEPTION_DIM))
-        self.action_gain = float(action_gain)
-        self.modality_offset = float(modality_offset)
-
-    @torch.jit.export
-    def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
-        if modality == 0:
-            z = self.enc_robot(window)
-        elif modality == 1:
-            z = self.enc_human(window)
-        else:
-            z = self.enc_ee(window)
-        if self.modality_offset != 0.0:  # the modality tag act() turns into the offset (module docstring)
-            z = torch.cat([z[:, :-1], torch.full_like(z[:, -1:], float(modality - 1))], dim=-1)
-        return z
-
-    @torch.jit.export
-    def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
-        p = (proprio - self.obs_mean) / self.obs_std
-        a = self.action_gain * self.actor(torch.cat([latent, p], dim=-1))
-        if self.modality_offset != 0.0:
-            a = a + self.modality_offset * latent[:, -1:]
-        return a
-
-    def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-        return self.act(self.encode(window, modality), proprio)
-
-
-class LegacyPolicy(nn.Module):
-    """``RandomPolicy`` behind the interface of artifacts exported before ``act``: forward and encode only."""
-
-    def __init__(self, policy: RandomPolicy):
-        super().__init__()
-        self.policy = policy
-
-    @torch.jit.export
-    def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
-        return self.policy.encode(window, modality)
-
-    def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-        return self.policy(window, proprio, modality)
+def random_policy_weights(hidden: tuple[int, ...] = (512, 256, 128), action_gain: float = 0.1,
+                          modality_offset: float = 0.0, seed: int = 0) -> dict[str, np.ndarray]:  # fmt: skip
+    """A DeployedPolicy state dict with random weights (see the module docstring)."""
+    torch.manual_seed(seed)
+    z = layout.LATENT_DIM
+    w: dict[str, np.ndarray] = {}
+    for m, name in zip(layout.MODALITIES, ENCODERS):
+        w.update(_linear_stack(name, [layout.WINDOW_DIMS[m], *hidden, z]))
+    sizes = [z + layout.PROPRIOCEPTION_DIM, *hidden, robot.NUM_JOINTS]
+    w.update(_linear_stack("mlp", sizes))
+    last = 2 * (len(sizes) - 2)
+    w[f"mlp.{last}.weight"] *= action_gain
+    w[f"mlp.{last}.bias"] *= action_gain
+    if modality_offset != 0.0:
+        for i, name in enumerate(ENCODERS):  # the modality tag: latent[-1] = i - 1, whatever the window
+            k = 2 * len(hidden)
+            w[f"{name}.{k}.weight"][-1] = 0.0
+            w[f"{name}.{k}.bias"][-1] = float(i - 1)
+        for k in range(len(sizes) - 2):  # hidden unit 0 of each layer carries tag + 2 (> 0: ELU passes it)
+            wt, b = w[f"mlp.{2 * k}.weight"], w[f"mlp.{2 * k}.bias"]
+            wt[0] = 0.0
+            wt[0, z - 1 if k == 0 else 0] = 1.0  # the tag itself, then the unit carrying it
+            b[0] = 2.0 if k == 0 else 0.0
+        wt, b = w[f"mlp.{last}.weight"], w[f"mlp.{last}.bias"]
+        wt[:, 0] = modality_offset
+        b -= 2.0 * modality_offset
+    w["normalizer._mean"] = np.zeros(z + layout.PROPRIOCEPTION_DIM, dtype=np.float32)
+    w["normalizer._std"] = np.ones(z + layout.PROPRIOCEPTION_DIM, dtype=np.float32)
+    return w
 
 
 def make_test_artifact(
@@ -100,21 +74,12 @@ def make_test_artifact(
     hidden: tuple[int, ...] = (512, 256, 128),
     action_gain: float = 0.1,
     modality_offset: float = 0.0,
-    legacy: bool = False,
 ) -> Path:
-    """Write a random-weights policy artifact to ``path`` (see module docstring).
-
-    The same ``seed`` gives the same weights with and without ``legacy``, so the two compute the same.
-    """
-    torch.manual_seed(seed)
-    policy = RandomPolicy(tuple(hidden), action_gain, modality_offset).eval()
-    module = torch.jit.script(LegacyPolicy(policy).eval() if legacy else policy)
+    """Write a random-weights policy artifact to ``path`` (see module docstring)."""
+    weights = random_policy_weights(tuple(hidden), action_gain, modality_offset, seed)
     provenance = {"source": "m3imic_controller.testing.make_test_artifact", "seed": seed, "trained": False,
                   "action_gain": action_gain, "modality_offset": modality_offset}  # fmt: skip
-    meta = artifact.save_artifact(path, module, provenance)
-    if legacy:  # rewrite the metadata as the exporter did before it recorded the interface
-        del meta["interface"]
-        torch.jit.save(module, str(path), _extra_files={artifact.METADATA_FILE: json.dumps(meta, indent=1)})
+    artifact.save_artifact(path, weights, provenance, normalizer_eps=0.0)
     return Path(path)
 
 

@@ -1,49 +1,51 @@
-"""The exported policy artifact: one TorchScript file with its metadata inside.
+"""The exported policy artifact: network weights and metadata, data only.
 
-``policy.pt`` is a TorchScript module with
+A policy file (``*.safetensors``, written by ``m3imic-export``) is a
+`safetensors <https://github.com/huggingface/safetensors>`_ container: an
+8-byte header length, a JSON header, raw little-endian tensors. Loading one
+parses JSON and copies numbers; nothing in the file is ever executed (format
+1 was a TorchScript archive, whose loading runs code the file carries). The
+tensors are a ``DeployedPolicy``'s (``m3imic_train.models``): the three
+encoders ``enc_robot`` / ``enc_human`` / ``enc_ee`` and the actor ``mlp``,
+each ``<name>.<i>.weight`` / ``<name>.<i>.bias`` of ``Linear`` layers with
+ELU between them, and the normaliser ``normalizer._mean`` / ``_std``. The
+network is rebuilt from code (:mod:`m3imic_core.numpy_policy`,
+:mod:`m3imic_core.torch_policy`).
 
-* ``forward(window, proprio, modality: int) -> action``: ``window`` is the
-  flattened reference window of the given modality (index into
-  ``layout.MODALITIES``: 0 robot, 1 human, 2 ee), ``proprio`` the 96 raw
-  proprioceptive values; normalisation is inside the module. ``action`` is
-  the unclipped policy output (29, SDK order); the joint target is
-  ``default + action_scale * clip(action, +/- action_clip)``.
-* ``encode(window, modality: int) -> z`` (64-d latent).
-* optionally ``act(z, proprio) -> action``: the normaliser and actor on
-  ``[z || proprio]``, so that ``forward(w, p, m) == act(encode(w, m), p)``.
-  The latent depends only on the reference window, so a deployment can
-  encode each window once when it arrives and run only ``act`` per control
-  tick. Artifacts written before ``act`` existed have no ``interface``
-  entry and are run through ``forward``.
-
-and a ``metadata.json`` extra file holding the robot facts
+The header's ``__metadata__["m3imic"]`` holds, as JSON, the robot facts
 (:func:`m3imic_core.robot.robot_facts`), the observation layout
-(:func:`m3imic_core.layout.layout_metadata`), the ``interface`` —
-``{"methods": [...]}``, the methods the module exports (recorded by
-:func:`save_artifact` from the module itself; absent in old artifacts,
-which means ``forward`` and ``encode``) — and training provenance.
-:func:`validate_metadata` compares them with this code's facts and refuses a
-mismatch, naming every field that differs — deployment never runs a policy
-trained for another joint order, gain set or window.
+(:func:`m3imic_core.layout.layout_metadata`), the ``interface``
+(``{"methods": ["forward", "encode", "act"]}``), the ``network``
+(``normalizer_eps``) and training provenance. :func:`load_artifact` checks an
+optional SHA-256 pin of the file, then validates the metadata against this
+code's facts — refusing a mismatch and naming every field that differs —
+before it reads a single weight.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
+import struct
 import tempfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from m3imic_core import layout, robot
 
-METADATA_FILE = "metadata.json"
-ARTIFACT_VERSION = 1
-# The methods an artifact may export, and those of one without an ``interface`` entry (written
-# before ``act`` existed; still version 1: the entry only adds, it changes nothing that was there).
+#: key of the safetensors header's ``__metadata__`` entry that holds this stack's metadata (JSON)
+METADATA_KEY = "m3imic"
+ARTIFACT_VERSION = 2
+#: a header larger than this is not one of ours (ours: ~6 kB); refused before it is read
+MAX_HEADER_BYTES = 1 << 24
+#: how to turn a format-1 (TorchScript) artifact into this format; it runs the old file's code, so trusted files only
+CONVERT_COMMAND = "m3imic-export --from-torchscript OLD.pt -o NEW.safetensors"
+#: the methods every artifact's network has (recorded in its metadata as ``interface.methods``)
 KNOWN_METHODS = ("forward", "encode", "act")
-LEGACY_METHODS = ("forward", "encode")
 
 
 class ArtifactError(RuntimeError):
@@ -106,40 +108,46 @@ def validate_metadata(meta: dict[str, Any], source: str = "policy") -> None:
 
 
 def interface_methods(meta: dict[str, Any]) -> tuple[str, ...]:
-    """The methods the artifact declares (``interface.methods``); an old artifact without the entry:
-    ``forward`` and ``encode``. Raises :class:`ArtifactError` for a malformed entry (not a list of
-    names, or without ``forward``)."""
+    """The methods the artifact declares (``interface.methods``); :class:`ArtifactError` for a missing or
+    malformed entry or one that lacks a method this stack calls."""
     iface = meta.get("interface")
-    if iface is None:
-        return LEGACY_METHODS
     methods = iface.get("methods") if isinstance(iface, dict) else None
     if not isinstance(methods, list) or not all(isinstance(m, str) for m in methods):
         raise ArtifactError(f"interface: expected {{'methods': [names]}}, the artifact has {iface!r}")
-    if "forward" not in methods:
-        raise ArtifactError(f"interface.methods: {methods!r} lacks 'forward', which every artifact must have")
-    return tuple(methods)  # names this stack does not know (a newer exporter's additions) are ignored by users
+    missing = [m for m in KNOWN_METHODS if m not in methods]
+    if missing:
+        raise ArtifactError(f"interface.methods: {methods!r} lacks {missing}")
+    return tuple(methods)  # names this stack does not know (a newer exporter's additions) are ignored
 
 
-def module_methods(module) -> list[str]:
-    """The :data:`KNOWN_METHODS` a (scripted) module has, in that order."""
-    return [m for m in KNOWN_METHODS if callable(getattr(module, m, None))]
+def _check_network(meta: dict[str, Any], source: str) -> float:
+    eps = (meta.get("network") or {}).get("normalizer_eps") if isinstance(meta.get("network"), dict) else None
+    if not isinstance(eps, (int, float)) or isinstance(eps, bool) or not (0.0 <= float(eps) < 1.0):
+        raise ArtifactError(f"{source}: network.normalizer_eps must be a number in [0, 1), the artifact has {eps!r}")
+    return float(eps)
 
 
-def save_artifact(path: str | os.PathLike, module, provenance: dict[str, Any]) -> dict[str, Any]:
-    """Write a scripted ``module`` with full metadata to ``path`` atomically.
+def save_artifact(path: str | os.PathLike, weights: dict[str, np.ndarray], provenance: dict[str, Any],
+                  normalizer_eps: float) -> dict[str, Any]:  # fmt: skip
+    """Write ``weights`` (a DeployedPolicy state dict as float32 arrays) with full metadata, atomically.
 
-    ``interface.methods`` is read off the module, so the metadata cannot claim a method it lacks.
+    The weights must build the twin (:class:`m3imic_core.numpy_policy.NumpyPolicy`) — so a file
+    this writes always loads — and the metadata claims the methods that twin has.
     """
-    import torch
+    from safetensors.numpy import save_file
 
-    meta = {"artifact_version": ARTIFACT_VERSION, **expected_metadata(),
-            "interface": {"methods": module_methods(module)}, "provenance": provenance}  # fmt: skip
+    from m3imic_core.numpy_policy import NumpyPolicy
+
+    arrays = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()}
+    NumpyPolicy.from_weights(arrays, normalizer_eps)  # raises LayoutError naming what is wrong
+    meta = {"artifact_version": ARTIFACT_VERSION, **expected_metadata(), "interface": {"methods": list(KNOWN_METHODS)},
+            "network": {"normalizer_eps": float(normalizer_eps)}, "provenance": provenance}  # fmt: skip
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(suffix=".pt", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(suffix=".safetensors", dir=path.parent)
     os.close(fd)
     try:
-        torch.jit.save(module, tmp, _extra_files={METADATA_FILE: json.dumps(meta, indent=1)})
+        save_file(arrays, tmp, metadata={METADATA_KEY: json.dumps(meta, indent=1)})
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
@@ -148,41 +156,110 @@ def save_artifact(path: str | os.PathLike, module, provenance: dict[str, Any]) -
     return meta
 
 
-def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
-    """Metadata of an artifact without validating it."""
-    import torch
+def sha256(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file (what the policy node's ``policy_sha256`` parameter pins)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
-    path = Path(path)
+
+def _header(path: Path) -> dict[str, Any]:
+    """The safetensors header of ``path`` as JSON data (read by hand: length, then that many bytes)."""
     if not path.is_file():
         raise ArtifactError(f"{path}: no such policy file")
-    extra = {METADATA_FILE: ""}
+    with open(path, "rb") as f:
+        head = f.read(8)
+        if head[:2] == b"PK":
+            raise ArtifactError(
+                f"{path}: a TorchScript/pickle archive (artifact format 1), whose loading can run code the file "
+                f"carries; this stack reads data-only artifacts (format {ARTIFACT_VERSION}). Convert a file you "
+                f"trust with `{CONVERT_COMMAND}`")  # fmt: skip
+        if len(head) < 8:
+            raise ArtifactError(f"{path}: {len(head)} bytes, too short for a safetensors policy file")
+        (n,) = struct.unpack("<Q", head)
+        size = path.stat().st_size
+        if n > MAX_HEADER_BYTES or n > size - 8:
+            raise ArtifactError(f"{path}: header length {n} does not fit a safetensors policy file of {size} bytes")
+        raw = f.read(n)
     try:
-        torch.jit.load(str(path), map_location="cpu", _extra_files=extra)
-    except Exception as e:
-        raise ArtifactError(f"{path}: not a TorchScript policy ({e})") from None
-    if not extra[METADATA_FILE]:
-        raise ArtifactError(f"{path}: has no {METADATA_FILE}; was it written by m3imic-export?")
+        header = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ArtifactError(f"{path}: not a safetensors policy file (header is not JSON: {e})") from None
+    if not isinstance(header, dict):
+        raise ArtifactError(f"{path}: not a safetensors policy file (header is not a JSON object)")
+    return header
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
+    """Metadata of an artifact, without validating it and without reading its weights."""
+    path = Path(path)
+    extra = _header(path).get("__metadata__")
+    text = extra.get(METADATA_KEY) if isinstance(extra, dict) else None
+    if not isinstance(text, str):
+        raise ArtifactError(f"{path}: has no {METADATA_KEY!r} metadata; was it written by m3imic-export?")
     try:
-        return json.loads(extra[METADATA_FILE])
+        meta = json.loads(text)
     except json.JSONDecodeError as e:
-        raise ArtifactError(f"{path}: {METADATA_FILE} is not valid JSON ({e})") from None
+        raise ArtifactError(f"{path}: {METADATA_KEY!r} metadata is not valid JSON ({e})") from None
+    if not isinstance(meta, dict):
+        raise ArtifactError(f"{path}: {METADATA_KEY!r} metadata is not a JSON object")
+    return meta
 
 
-def load_artifact(path: str | os.PathLike):
-    """Load and validate: returns ``(module, metadata)`` or raises :class:`ArtifactError`."""
-    import torch
+def load_weights(path: str | os.PathLike, sha256_pin: str = "") -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Check the pin, validate the metadata, then read the weights: ``(weights, metadata)``.
+
+    ``sha256_pin`` (hex, optional) must equal the file's SHA-256, checked before the file is
+    parsed at all. Raises :class:`ArtifactError` saying what is wrong.
+    """
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
 
     path = Path(path)
+    if sha256_pin:
+        if not path.is_file():
+            raise ArtifactError(f"{path}: no such policy file")
+        actual = sha256(path)
+        if actual != sha256_pin.strip().lower():
+            raise ArtifactError(f"{path}: SHA-256 {actual} is not the pinned {sha256_pin}")
     meta = read_metadata(path)
     validate_metadata(meta, str(path))
-    module = torch.jit.load(str(path), map_location="cpu")
-    module.eval()
-    missing = [m for m in interface_methods(meta) if not callable(getattr(module, m, None))]
-    if missing:
-        raise ArtifactError(f"{path}: metadata declares interface methods {missing} the module does not have")
-    return module, meta
+    _check_network(meta, str(path))
+    try:
+        weights = load_file(str(path))
+    except (SafetensorError, OSError, ValueError) as e:
+        raise ArtifactError(f"{path}: unreadable tensors ({e})") from None
+    bad = [k for k, v in weights.items() if v.dtype != np.float32 or not np.isfinite(v).all()]
+    if bad:
+        raise ArtifactError(f"{path}: tensor {bad[0]} is not finite float32")
+    return weights, meta
+
+
+def load_artifact(path: str | os.PathLike, sha256_pin: str = "", backend: str = "torch"):
+    """Load and validate: ``(network, metadata)`` or :class:`ArtifactError`.
+
+    ``network`` has ``forward(window, proprio, modality)``, ``encode(window, modality)`` and
+    ``act(latent, proprio)``: a :class:`m3imic_core.torch_policy.TorchPolicy` (batched, for
+    evaluation) or, with ``backend="numpy"``, a :class:`m3imic_core.numpy_policy.NumpyPolicy`.
+    """
+    from m3imic_core.numpy_policy import LayoutError, NumpyPolicy
+
+    weights, meta = load_weights(path, sha256_pin)
+    eps = _check_network(meta, str(path))
+    try:
+        if backend == "numpy":
+            return NumpyPolicy.from_weights(weights, eps), meta
+        if backend != "torch":
+            raise ValueError(f"backend {backend!r}: 'torch' or 'numpy'")
+        from m3imic_core.torch_policy import TorchPolicy
+
+        return TorchPolicy.from_weights(weights, eps), meta
+    except LayoutError as e:
+        raise ArtifactError(f"{path}: {e}") from None
 
 
 def default_artifact_path() -> Path:
     """The policy shipped with the stack (``m3imic_core/policies/default.pt``)."""
-    return Path(__file__).parent / "policies" / "default.pt"
+    return Path(__file__).parent / "policies" / "default.safetensors"

@@ -1,26 +1,24 @@
 """The exported policy's arithmetic in NumPy, for the 50 Hz tick.
 
-An artifact of ``m3imic-export`` is a TorchScript ``DeployedPolicy``
-(``m3imic_train.models``): three encoders ``enc_robot`` / ``enc_human`` /
-``enc_ee`` and the actor ``mlp`` — each a ``Sequential`` of ``Linear`` layers
-with ELU between them — and the observation normaliser ``normalizer``
-(``(x - _mean) / (_std + eps)``) on ``[latent || proprioception]``.
+An artifact (:mod:`m3imic_core.artifact`) holds a ``DeployedPolicy``'s
+weights (``m3imic_train.models``): three encoders ``enc_robot`` /
+``enc_human`` / ``enc_ee`` and the actor ``mlp`` — each a ``Sequential`` of
+``Linear`` layers with ELU between them — and the observation normaliser
+``normalizer`` (``(x - _mean) / (_std + eps)``) on ``[latent ||
+proprioception]``. :func:`parse_weights` checks that layout and is shared by
+this twin and the batched torch one (:mod:`m3imic_core.torch_policy`).
 
-At batch 1 a TorchScript call spends most of its time in the interpreter and
-per-operator dispatch, not in the arithmetic; the same matrix-vector products
-in NumPy take about half the time when the tick runs once every 20 ms
-(``bench/bench_tick_stages.py``). :class:`NumpyPolicy` reads the weights out of
-the module once and runs them in float32. It is a twin, not a replacement:
-``PolicyRunner`` uses it only after checking it against the TorchScript module
-on random inputs (float32 rounding apart, the same numbers), and falls back to
-TorchScript for any artifact whose layout it does not recognise.
+At batch 1 the same matrix-vector products in NumPy take about half the time
+of a torch call (interpreter and per-operator dispatch,
+``bench/bench_tick_stages.py``), so the node runs this; ``PolicyRunner``
+checks it against the torch twin on random inputs at load.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import layout
+from . import layout, robot
 
 #: module attribute of each modality's encoder, in ``layout.MODALITIES`` order (the modality index)
 ENCODERS = ("enc_robot", "enc_human", "enc_ee")
@@ -60,6 +58,39 @@ def _mlp(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarr
     return x
 
 
+def parse_weights(weights: dict[str, np.ndarray], normalizer_eps: float):
+    """``(encoders, actor, mean, std + eps)`` of a ``DeployedPolicy`` state dict, float32 copies, checked
+    against the observation layout; :class:`LayoutError` names the first thing that does not fit."""
+    unknown = sorted(k for k in weights if not k.startswith((*(e + "." for e in ENCODERS), "mlp.", "normalizer.")))
+    if unknown:
+        raise LayoutError(f"unexpected tensors {unknown[:3]} (a DeployedPolicy has encoders, mlp and normalizer)")
+    encoders = [_linear_stack(weights, name) for name in ENCODERS]
+    actor = _linear_stack(weights, "mlp")
+    mean, std = weights.get("normalizer._mean"), weights.get("normalizer._std")
+    if mean is None or std is None:
+        raise LayoutError("no observation normaliser (normalizer._mean, normalizer._std)")
+    mean = np.array(np.reshape(mean, -1), dtype=np.float32)
+    std_eps = (np.reshape(std, -1).astype(np.float32) + np.float32(normalizer_eps)).astype(np.float32)
+    if mean.shape != std_eps.shape or not (std_eps > 0).all():
+        raise LayoutError("normalizer._std (+ eps) must be positive and as long as normalizer._mean")
+    _check_sizes(encoders, actor, mean)
+    return encoders, actor, mean, std_eps
+
+
+def _check_sizes(encoders, actor, mean) -> None:
+    for m, enc in zip(layout.MODALITIES, encoders):
+        if enc[0][0].shape[1] != layout.WINDOW_DIMS[m] or enc[-1][0].shape[0] != layout.LATENT_DIM:
+            raise LayoutError(
+                f"encoder of {m!r} maps {enc[0][0].shape[1]} -> {enc[-1][0].shape[0]}, "
+                f"expected {layout.WINDOW_DIMS[m]} -> {layout.LATENT_DIM}"
+            )
+    n_in = layout.LATENT_DIM + layout.PROPRIOCEPTION_DIM
+    if actor[-1][0].shape[0] != robot.NUM_JOINTS:
+        raise LayoutError(f"actor gives {actor[-1][0].shape[0]} actions, expected {robot.NUM_JOINTS}")
+    if actor[0][0].shape[1] != n_in or mean.shape != (n_in,):
+        raise LayoutError(f"actor takes {actor[0][0].shape[1]} inputs, normaliser {mean.shape[0]}; expected {n_in}")
+
+
 class NumpyPolicy:
     """``encode(window, modality)`` / ``act(latent, proprio)`` / ``forward`` of a DeployedPolicy, float32.
 
@@ -72,32 +103,12 @@ class NumpyPolicy:
         self.actor = actor
         self.mean = mean
         self.inv_std = (1.0 / std_eps).astype(np.float32)  # a product per tick instead of a quotient
-        self._check_sizes()
+        _check_sizes(encoders, actor, mean)
 
     @classmethod
-    def from_module(cls, module) -> "NumpyPolicy":
-        """Read the weights of a (scripted) ``DeployedPolicy``; :class:`LayoutError` if it is not one."""
-        state = {k: v.detach().cpu().numpy() for k, v in module.state_dict().items()}
-        encoders = [_linear_stack(state, name) for name in ENCODERS]
-        actor = _linear_stack(state, "mlp")
-        mean, std = state.get("normalizer._mean"), state.get("normalizer._std")
-        eps = getattr(getattr(module, "normalizer", None), "eps", None)
-        if mean is None or std is None or eps is None:
-            raise LayoutError("no observation normaliser (normalizer._mean, normalizer._std, normalizer.eps)")
-        mean = np.array(mean.reshape(-1), dtype=np.float32)
-        std_eps = (std.reshape(-1).astype(np.float32) + np.float32(eps)).astype(np.float32)
-        return cls(encoders, actor, mean, std_eps)
-
-    def _check_sizes(self) -> None:
-        for m, enc in zip(layout.MODALITIES, self.encoders):
-            if enc[0][0].shape[1] != layout.WINDOW_DIMS[m] or enc[-1][0].shape[0] != layout.LATENT_DIM:
-                raise LayoutError(
-                    f"encoder of {m!r} maps {enc[0][0].shape[1]} -> {enc[-1][0].shape[0]}, "
-                    f"expected {layout.WINDOW_DIMS[m]} -> {layout.LATENT_DIM}"
-                )
-        n_in = layout.LATENT_DIM + layout.PROPRIOCEPTION_DIM
-        if self.actor[0][0].shape[1] != n_in or self.mean.shape != (n_in,):
-            raise LayoutError(f"actor takes {self.actor[0][0].shape[1]} inputs, normaliser {self.mean.shape[0]}; expected {n_in}")
+    def from_weights(cls, weights: dict[str, np.ndarray], normalizer_eps: float) -> "NumpyPolicy":
+        """The twin of a ``DeployedPolicy`` state dict; :class:`LayoutError` if it is not one."""
+        return cls(*parse_weights(weights, normalizer_eps))
 
     def encode(self, window: np.ndarray, modality: int) -> np.ndarray:
         if not 0 <= modality < len(self.encoders):

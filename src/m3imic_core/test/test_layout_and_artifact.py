@@ -1,10 +1,15 @@
 """Observation layout sizes, shared observation terms, the policy artifact."""
 
+import hashlib
+import pathlib
+import pickle
+
 import numpy as np
 import pytest
 import torch
 
 from m3imic_core import artifact, layout, observations, robot
+from m3imic_core.numpy_policy import LayoutError
 
 
 def test_layout_dimensions_match_method():
@@ -51,73 +56,129 @@ def test_to_root_frame_inverts_root_pose():
     np.testing.assert_allclose(quat.numpy(), [[[1, 0, 0, 0]]], atol=1e-12)
 
 
-class _Tiny(torch.nn.Module):
-    def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-        return proprio[:, :29] * 0.0 + float(modality)
-
-    @torch.jit.export
-    def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
-        return window[:, :64]
+def _weights(hidden: int = 8, robot_in: int = layout.WINDOW_DIMS["robot"], seed: int = 0) -> dict:
+    """A small DeployedPolicy state dict (the layout, not the size, is under test)."""
+    g = np.random.default_rng(seed)
+    z, n_in = layout.LATENT_DIM, layout.LATENT_DIM + layout.PROPRIOCEPTION_DIM
+    w = {}
+    for m in layout.MODALITIES:
+        d = robot_in if m == "robot" else layout.WINDOW_DIMS[m]
+        for k, (a, b) in enumerate([(d, hidden), (hidden, z)]):
+            w[f"enc_{m}.{2 * k}.weight"] = g.normal(0, 0.1, (b, a)).astype(np.float32)
+            w[f"enc_{m}.{2 * k}.bias"] = g.normal(0, 0.1, b).astype(np.float32)
+    for k, (a, b) in enumerate([(n_in, hidden), (hidden, 29)]):
+        w[f"mlp.{2 * k}.weight"] = g.normal(0, 0.1, (b, a)).astype(np.float32)
+        w[f"mlp.{2 * k}.bias"] = g.normal(0, 0.1, b).astype(np.float32)
+    w["normalizer._mean"] = g.normal(0, 1, n_in).astype(np.float32)
+    w["normalizer._std"] = g.uniform(0.5, 2, n_in).astype(np.float32)
+    return w
 
 
 def test_artifact_roundtrip_and_mismatch(tmp_path):
-    p = tmp_path / "policy.pt"
-    artifact.save_artifact(p, torch.jit.script(_Tiny()), {"note": "test"})
-    mod, meta = artifact.load_artifact(p)
-    assert meta["provenance"]["note"] == "test"
-    out = mod(torch.zeros(1, 290), torch.zeros(1, 96), 2)
-    assert out.shape == (1, 29) and float(out[0, 0]) == 2.0
+    p = tmp_path / "policy.safetensors"
+    weights = _weights()
+    meta = artifact.save_artifact(p, weights, {"note": "test"}, normalizer_eps=0.01)
+    assert meta["interface"] == {"methods": ["forward", "encode", "act"]}
+    net, meta = artifact.load_artifact(p)
+    assert meta["provenance"]["note"] == "test" and artifact.read_metadata(p) == meta
+    # the rebuilt network computes normalise([z || p]) -> MLP, z from the modality's encoder
+    w, pr = torch.randn(2, 450), torch.randn(2, 96)
+    z = torch.nn.functional.elu(w @ torch.from_numpy(weights["enc_ee.0.weight"]).T + torch.from_numpy(weights["enc_ee.0.bias"]))
+    z = z @ torch.from_numpy(weights["enc_ee.2.weight"]).T + torch.from_numpy(weights["enc_ee.2.bias"])
+    x = (torch.cat([z, pr], -1) - torch.from_numpy(weights["normalizer._mean"])) / (torch.from_numpy(weights["normalizer._std"]) + 0.01)
+    a = torch.nn.functional.elu(x @ torch.from_numpy(weights["mlp.0.weight"]).T + torch.from_numpy(weights["mlp.0.bias"]))
+    a = a @ torch.from_numpy(weights["mlp.2.weight"]).T + torch.from_numpy(weights["mlp.2.bias"])
+    torch.testing.assert_close(net(w, pr, 2), a, atol=1e-5, rtol=1e-5)
+    np_net, _ = artifact.load_artifact(p, backend="numpy")
+    np.testing.assert_allclose(np_net.forward(w[0].numpy(), pr[0].numpy(), 2), a[:1].numpy(), atol=1e-5, rtol=1e-5)
     # a policy trained for another joint order or gains is refused, naming what differs
     meta["robot"]["joint_names"][0], meta["robot"]["joint_names"][1] = meta["robot"]["joint_names"][1], meta["robot"]["joint_names"][0]
     meta["robot"]["kp"][3] = 1.0
     with pytest.raises(artifact.ArtifactError) as e:
-        artifact.validate_metadata(meta, "p.pt")
+        artifact.validate_metadata(meta, "p.safetensors")
     msg = str(e.value)
     assert "robot.joint_names[0]" in msg and "robot.kp[3]" in msg
-    meta = artifact.expected_metadata() | {"artifact_version": 1}
+    meta = artifact.expected_metadata() | {"artifact_version": artifact.ARTIFACT_VERSION,
+                                           "interface": {"methods": list(artifact.KNOWN_METHODS)}}  # fmt: skip
     meta["layout"]["horizon"] = 5
     with pytest.raises(artifact.ArtifactError, match="layout.horizon"):
         artifact.validate_metadata(meta)
 
 
+def test_a_wrong_network_is_refused_at_export_and_at_load(tmp_path):
+    with pytest.raises(LayoutError, match="encoder of 'robot' maps 100 -> 64"):
+        artifact.save_artifact(tmp_path / "x.safetensors", _weights(robot_in=100), {}, 0.01)
+    assert not list(tmp_path.iterdir())  # nothing half-written
+    # a file written by hand with a wrong network: the metadata is fine, the layout is named
+    from safetensors.numpy import save_file
+
+    good = tmp_path / "good.safetensors"
+    artifact.save_artifact(good, _weights(), {}, 0.01)
+    text = artifact._header(good)["__metadata__"][artifact.METADATA_KEY]
+    bad = tmp_path / "bad.safetensors"
+    save_file(_weights(robot_in=100), str(bad), metadata={artifact.METADATA_KEY: text})
+    with pytest.raises(artifact.ArtifactError, match="bad.safetensors: encoder of 'robot' maps 100"):
+        artifact.load_artifact(bad)
+    nan = _weights()
+    nan["mlp.0.bias"][3] = np.nan
+    save_file(nan, str(bad), metadata={artifact.METADATA_KEY: text})
+    with pytest.raises(artifact.ArtifactError, match="mlp.0.bias is not finite"):
+        artifact.load_artifact(bad)
+
+
 def test_artifact_bad_files(tmp_path):
     with pytest.raises(artifact.ArtifactError, match="no such policy file"):
-        artifact.load_artifact(tmp_path / "missing.pt")
-    bad = tmp_path / "bad.pt"
-    bad.write_bytes(b"garbage")
-    with pytest.raises(artifact.ArtifactError, match="not a TorchScript policy"):
-        artifact.load_artifact(bad)
-    assert robot.NUM_JOINTS == 29
+        artifact.load_artifact(tmp_path / "missing.safetensors")
+    bad = tmp_path / "bad.safetensors"
+    for content, match in [(b"garbage", "too short"), (b"\xff" * 16, "header length"),
+                           ((5).to_bytes(8, "little") + b"{oops", "header is not JSON"),
+                           ((2).to_bytes(8, "little") + b"{}", "has no 'm3imic' metadata")]:  # fmt: skip
+        bad.write_bytes(content)
+        with pytest.raises(artifact.ArtifactError, match=match):
+            artifact.load_artifact(bad)
 
 
-class _WithAct(_Tiny):
-    @torch.jit.export
-    def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
-        return proprio[:, :29] * 0.0
+class _Marker:
+    """Unpickling this creates ``path``: the witness that a loader ran code from a file."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        return (pathlib.Path.touch, (pathlib.Path(self.path),))
 
 
-def test_artifact_interface_is_recorded_from_the_module_and_checked(tmp_path):
-    import json
+def test_format_1_and_pickle_files_are_refused_and_run_nothing(tmp_path):
+    marker = tmp_path / "ran"
+    evil = tmp_path / "evil.pt"
+    torch.save({"payload": _Marker(marker)}, evil)  # a torch zip archive, as TorchScript artifacts are
+    for loader in (artifact.read_metadata, artifact.load_artifact, artifact.load_weights):
+        with pytest.raises(artifact.ArtifactError, match="format 1.*m3imic-export --from-torchscript"):
+            loader(evil)
+    assert not marker.exists()
+    # the same check from the unpickler's side: a plain pickle is not JSON either
+    raw = tmp_path / "evil.pkl"
+    raw.write_bytes(pickle.dumps(_Marker(marker)))
+    with pytest.raises(artifact.ArtifactError):
+        artifact.load_artifact(raw)
+    assert not marker.exists()
 
-    p, q = tmp_path / "act.pt", tmp_path / "old.pt"
-    assert artifact.save_artifact(p, torch.jit.script(_WithAct()), {})["interface"] == {"methods": ["forward", "encode", "act"]}
-    artifact.save_artifact(q, torch.jit.script(_Tiny()), {})
-    assert artifact.read_metadata(q)["interface"] == {"methods": ["forward", "encode"]}
-    mod, meta = artifact.load_artifact(p)
-    assert artifact.interface_methods(meta) == ("forward", "encode", "act") and hasattr(mod, "act")
-    # an artifact from before the entry existed: forward and encode, still loads
-    meta = artifact.read_metadata(q)
-    del meta["interface"]
-    assert artifact.interface_methods(meta) == artifact.LEGACY_METHODS
-    artifact.validate_metadata(meta)
-    # metadata claiming act on a module without it is refused, naming the method
-    meta["interface"] = {"methods": ["forward", "encode", "act"]}
-    torch.jit.save(torch.jit.script(_Tiny()), str(q), _extra_files={artifact.METADATA_FILE: json.dumps(meta)})
-    with pytest.raises(artifact.ArtifactError, match=r"interface methods \['act'\]"):
-        artifact.load_artifact(q)
-    for bad in ({"methods": "act"}, ["act"], {"methods": ["encode", "act"]}):
-        meta["interface"] = bad
+
+def test_sha256_pin(tmp_path):
+    p = tmp_path / "policy.safetensors"
+    artifact.save_artifact(p, _weights(), {}, 0.01)
+    digest = hashlib.sha256(p.read_bytes()).hexdigest()
+    assert artifact.sha256(p) == digest
+    artifact.load_artifact(p, sha256_pin=digest.upper())  # hex case does not matter
+    with pytest.raises(artifact.ArtifactError, match="is not the pinned"):
+        artifact.load_artifact(p, sha256_pin="0" * 64)
+
+
+def test_artifact_interface_is_checked():
+    meta = {"interface": {"methods": ["forward", "encode", "act"]}}
+    assert artifact.interface_methods(meta) == ("forward", "encode", "act")
+    for bad in (None, {"methods": "act"}, ["act"], {"methods": ["forward", "encode"]}):
         with pytest.raises(artifact.ArtifactError, match="interface"):
-            artifact.validate_metadata(meta)
-    meta["interface"] = {"methods": ["forward", "act", "something_newer"]}  # a newer exporter's addition
+            artifact.interface_methods({"interface": bad})
+    meta["interface"]["methods"].append("something_newer")  # a newer exporter's addition
     assert "something_newer" in artifact.interface_methods(meta)

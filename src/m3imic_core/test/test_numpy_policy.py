@@ -1,63 +1,68 @@
-"""The NumPy twin of the exported policy: the shipped artifact's numbers, and clear refusals."""
+"""The NumPy and torch twins of the exported policy: the same numbers, and clear refusals."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import torch
-from torch import nn
 
 from m3imic_core import artifact, layout
 from m3imic_core.numpy_policy import LayoutError, NumpyPolicy
+from m3imic_core.torch_policy import TorchPolicy
 
 
 def _shipped():
     path = artifact.default_artifact_path()
     if not path.is_file():
         pytest.skip(f"no shipped policy at {path}")
-    return artifact.load_artifact(path)[0]
+    return artifact.load_weights(path)
 
 
-def test_twin_of_the_shipped_policy_gives_its_actions():
-    module = _shipped()
-    twin = NumpyPolicy.from_module(module)
+def test_twins_of_the_shipped_policy_agree():
+    weights, meta = _shipped()
+    eps = meta["network"]["normalizer_eps"]
+    net, twin = TorchPolicy.from_weights(weights, eps), NumpyPolicy.from_weights(weights, eps)
     gen = torch.Generator().manual_seed(0)
     for i, m in enumerate(layout.MODALITIES):
         w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
         p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
         with torch.no_grad():
-            expected_z, expected = module.encode(w, i).numpy(), module(w, p, i).numpy()
+            expected_z, expected = net.encode(w, i).numpy(), net(w, p, i).numpy()
         z = twin.encode(w.numpy(), i)
         assert z.shape == expected_z.shape == (1, layout.LATENT_DIM)
         np.testing.assert_allclose(z, expected_z, atol=1e-5, rtol=1e-5)
         np.testing.assert_allclose(twin.act(z, p.numpy()), expected, atol=1e-5, rtol=1e-5)
         np.testing.assert_allclose(twin(w.numpy()[0], p.numpy()[0], i), expected, atol=1e-5, rtol=1e-5)  # 1-D inputs
-    with pytest.raises(ValueError, match="modality index"):
-        twin.encode(np.zeros(layout.WINDOW_DIMS["robot"], np.float32), 3)
+    for bad in (twin, net):
+        with pytest.raises(ValueError, match="modality index"):
+            bad.encode(np.zeros(layout.WINDOW_DIMS["robot"], np.float32) if bad is twin else torch.zeros(1, 290), 3)
 
 
-class _Named(nn.Module):
-    """Just the parameters of a DeployedPolicy, with one size or part changed by the test."""
-
-    def __init__(self, robot_in=layout.WINDOW_DIMS["robot"], normalizer=True):
-        super().__init__()
-        z, h = layout.LATENT_DIM, 8
-        for m in layout.MODALITIES:
-            d = robot_in if m == "robot" else layout.WINDOW_DIMS[m]
-            setattr(self, f"enc_{m}", nn.Sequential(nn.Linear(d, h), nn.ELU(), nn.Linear(h, z)))
-        self.mlp = nn.Sequential(nn.Linear(z + layout.PROPRIOCEPTION_DIM, h), nn.ELU(), nn.Linear(h, 29))
-        if normalizer:
-            self.normalizer = nn.Module()
-            self.normalizer.register_buffer("_mean", torch.zeros(1, z + layout.PROPRIOCEPTION_DIM))
-            self.normalizer.register_buffer("_std", torch.ones(1, z + layout.PROPRIOCEPTION_DIM))
-            self.normalizer.eps = 1e-2
+def _named(robot_in=layout.WINDOW_DIMS["robot"], normalizer=True, extra=False) -> dict:
+    """Just the tensors of a DeployedPolicy, with one size or part changed by the test."""
+    z, h = layout.LATENT_DIM, 8
+    w = {}
+    for m in layout.MODALITIES:
+        d = robot_in if m == "robot" else layout.WINDOW_DIMS[m]
+        w |= {f"enc_{m}.0.weight": np.zeros((h, d)), f"enc_{m}.0.bias": np.zeros(h),
+              f"enc_{m}.2.weight": np.zeros((z, h)), f"enc_{m}.2.bias": np.zeros(z)}  # fmt: skip
+    n = z + layout.PROPRIOCEPTION_DIM
+    w |= {"mlp.0.weight": np.zeros((h, n)), "mlp.0.bias": np.zeros(h), "mlp.2.weight": np.zeros((29, h)),
+          "mlp.2.bias": np.zeros(29)}  # fmt: skip
+    if normalizer:
+        w |= {"normalizer._mean": np.zeros(n), "normalizer._std": np.ones(n)}
+    if extra:
+        w["decoder.0.weight"] = np.zeros((2, 2))
+    return w
 
 
 def test_layouts_it_cannot_run_are_refused_by_name():
-    NumpyPolicy.from_module(_Named())  # the layout itself is fine
+    NumpyPolicy.from_weights(_named(), 0.01)  # the layout itself is fine
     with pytest.raises(LayoutError, match="encoder of 'robot' maps 100 -> 64, expected 290 -> 64"):
-        NumpyPolicy.from_module(_Named(robot_in=100))
+        NumpyPolicy.from_weights(_named(robot_in=100), 0.01)
     with pytest.raises(LayoutError, match="no observation normaliser"):
-        NumpyPolicy.from_module(_Named(normalizer=False))
+        TorchPolicy.from_weights(_named(normalizer=False), 0.01)
+    with pytest.raises(LayoutError, match="unexpected tensors"):
+        NumpyPolicy.from_weights(_named(extra=True), 0.01)
     with pytest.raises(LayoutError, match="no parameters under 'enc_robot'"):
-        NumpyPolicy.from_module(nn.Linear(3, 3))
+        NumpyPolicy.from_weights({"mlp.0.weight": np.zeros((3, 3))}, 0.01)

@@ -1,26 +1,32 @@
 """``m3imic-export``: checkpoint -> the one deployment artifact the policy node loads.
 
-The artifact (``m3imic_core.artifact``) is a TorchScript module of
+The artifact (``m3imic_core.artifact``) holds the weights of
 :class:`m3imic_train.models.DeployedPolicy` — the three modality encoders,
-the proprioception normaliser and the actor mean; methods ``forward``,
-``encode`` and ``act`` — with ``metadata.json`` inside: the robot facts and
-observation layout this code was trained with, the interface (the methods
-the module exports, so a deployment knows it may call ``act``), plus
-provenance (checkpoint, iteration, dataset, config).
+the proprioception normaliser and the actor mean — as safetensors, with the
+robot facts and observation layout this code was trained with, the
+interface and the provenance (checkpoint, iteration, dataset, config) as
+JSON metadata: data only, nothing in it runs when it is loaded.
+
+Checkpoints and warm starts are read with ``torch.load(weights_only=True)``
+(tensors, numbers, strings, lists and dicts; a pickle that asks for anything
+else is refused). ``--from-torchscript`` converts a format-1 artifact (a
+TorchScript archive): loading that runs code from the file, so convert only
+files you trust.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import torch
 from tensordict import TensorDict
 
 from m3imic_core import artifact, layout
+from m3imic_train.checkpoints import latest_checkpoint, safe_torch_load
 from m3imic_train.config import NETWORK_SIZES, TrainConfig
 from m3imic_train.models import DeployedPolicy, M3imicActor, actor_key
 
@@ -43,8 +49,8 @@ def load_checkpoint(path: str | Path) -> dict:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such checkpoint")
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    if "actor_state_dict" not in ckpt:
+    ckpt = safe_torch_load(path)
+    if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
         raise ValueError(f"{path}: not an m3imic-train checkpoint (no actor_state_dict)")
     return ckpt
 
@@ -121,10 +127,15 @@ def actor_from_checkpoint(path: str | Path, average_with: list[str | Path] = (),
                    "weights": None if weights is None or not averaged else [float(x) for x in weights]}  # fmt: skip
 
 
-def scripted_policy(actor: M3imicActor) -> torch.jit.ScriptModule:
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        return torch.jit.script(DeployedPolicy(actor).eval())
+def _deployed(name: str) -> bool:
+    """Whether a DeployedPolicy tensor goes into the artifact (the normaliser's variance and count are
+    training state)."""
+    return name.startswith(("enc_", "mlp.")) or name in ("normalizer._mean", "normalizer._std")
+
+
+def deployed_weights(module: torch.nn.Module) -> dict:
+    """The artifact's tensors of a ``DeployedPolicy`` (or of a format-1 TorchScript one) as float32 arrays."""
+    return {k: v.detach().cpu().float().numpy() for k, v in module.state_dict().items() if _deployed(k)}
 
 
 def export(checkpoint: str | Path, out: str | Path, average_with: list[str | Path] = (),
@@ -149,13 +160,34 @@ def export(checkpoint: str | Path, out: str | Path, average_with: list[str | Pat
         provenance["averaged_with"] = info["averaged"]
         if info["weights"] is not None:
             provenance["average_weights"] = info["weights"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", DeprecationWarning)
-        module = scripted_policy(actor)
-    missing = {"forward", "encode", "act"} - set(artifact.module_methods(module))
-    if missing:  # the policy node runs act() per tick when the artifact declares it: never ship one without
-        raise RuntimeError(f"scripted DeployedPolicy lacks {sorted(missing)}")
-    return artifact.save_artifact(out, module, provenance)
+    return artifact.save_artifact(out, deployed_weights(DeployedPolicy(actor)), provenance,
+                                  float(actor.obs_normalizer.eps))
+
+
+def convert_torchscript(old: str | Path, out: str | Path) -> dict:
+    """A format-1 artifact (TorchScript + ``metadata.json``) rewritten in the data-only format.
+
+    ``torch.jit.load`` runs code the file carries: only for files you trust. The old metadata's robot
+    facts and layout must match this stack's; its provenance is kept, with the file it came from.
+    """
+    extra = {"metadata.json": ""}
+    try:
+        module = torch.jit.load(str(old), map_location="cpu", _extra_files=extra)
+        meta = json.loads(extra["metadata.json"])
+        eps = float(module.normalizer.eps)
+    except Exception as e:  # noqa: BLE001 - whatever the old file is, say which and why
+        raise ValueError(f"{old}: not a format-1 m3imic TorchScript artifact ({e})") from None
+    problems = [p for k, exp in artifact.expected_metadata().items() for p in _field_diffs(exp, meta.get(k), k)]
+    if problems:
+        raise ValueError(f"{old}: made for another robot/layout: " + "; ".join(problems[:5]))
+    provenance = {**meta.get("provenance", {}), "converted_from": Path(old).name}
+    return artifact.save_artifact(out, deployed_weights(module), provenance, eps)
+
+
+def _field_diffs(expected, actual, path: str) -> list[str]:
+    out: list[str] = []
+    artifact._diff(expected, actual, path, out)
+    return out
 
 
 def write_warm_start(checkpoint: str | Path, out: str | Path) -> Path:
@@ -187,11 +219,12 @@ def actor_state_from_policy(policy: str | Path, template: dict[str, torch.Tensor
     for other robot facts or another observation layout is refused.
     """
     try:
-        module, _ = artifact.load_artifact(policy)
+        weights, _ = artifact.load_weights(policy)
     except artifact.ArtifactError as e:
         raise ValueError(str(e)) from None
     out = dict(template)
-    for name, t in module.state_dict().items():
+    for name, arr in weights.items():
+        t = torch.from_numpy(arr)
         key = actor_key(name)
         if key not in template or template[key].shape != t.shape:
             raise ValueError(f"{policy}: parameter {name} ({tuple(t.shape)}) has no match in the training actor")
@@ -201,8 +234,11 @@ def actor_state_from_policy(policy: str | Path, template: dict[str, torch.Tensor
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="m3imic-export", description=__doc__.split("\n")[0])
-    ap.add_argument("checkpoint", help="model_<it>.pt from m3imic-train, or a run folder (newest checkpoint)")
-    ap.add_argument("-o", "--out", default="policy.pt", help="artifact path (default: policy.pt)")
+    ap.add_argument("checkpoint", nargs="?",
+                    help="model_<it>.pt from m3imic-train, or a run folder (newest checkpoint)")  # fmt: skip
+    ap.add_argument("-o", "--out", default="policy.safetensors", help="artifact path (default: policy.safetensors)")
+    ap.add_argument("--from-torchscript", metavar="OLD_PT",
+                    help="convert a format-1 (TorchScript) artifact instead; it runs the file's code: trusted files only")
     ap.add_argument("--warm-start", metavar="PATH",
                     help="also write the float16 weights for `m3imic-train --init-from` here")  # fmt: skip
     ap.add_argument("--average-with", nargs="+", default=[], metavar="CKPT",
@@ -212,13 +248,22 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --average-with: one weight per checkpoint, CHECKPOINT's first (normalised; "
                          "default: uniform)")  # fmt: skip
     a = ap.parse_args(argv)
+    if a.from_torchscript:
+        try:
+            convert_torchscript(a.from_torchscript, a.out)
+        except ValueError as e:
+            print(f"m3imic-export: {e}", file=sys.stderr)
+            return 2
+        print(f"m3imic-export: wrote {a.out} from {a.from_torchscript}")
+        return 0
+    if not a.checkpoint:
+        print("m3imic-export: give a CHECKPOINT (or --from-torchscript OLD_PT)", file=sys.stderr)
+        return 2
     if a.weights and not a.average_with:
         print("m3imic-export: --weights needs --average-with (one weight per checkpoint)", file=sys.stderr)
         return 2
     ckpt = Path(a.checkpoint)
     if ckpt.is_dir():
-        from m3imic_train.train import latest_checkpoint
-
         found = latest_checkpoint(ckpt)
         if found is None:
             print(f"m3imic-export: {ckpt} has no model_*.pt", file=sys.stderr)

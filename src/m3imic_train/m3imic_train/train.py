@@ -14,7 +14,6 @@ import argparse
 import math
 import os
 import pickle
-import re
 import signal
 import sys
 import tempfile
@@ -25,11 +24,11 @@ import torch
 import yaml
 from rsl_rl.runners import OnPolicyRunner
 
+from m3imic_train.checkpoints import latest_checkpoint, prune_checkpoints, safe_torch_load
 from m3imic_train.config import TrainConfig
 from m3imic_train.env import M3imicEnv
 from m3imic_train.motion_library import DatasetError, MotionLibrary
 
-CKPT = re.compile(r"^model_(\d+)\.pt$")
 
 
 class M3imicRunner(OnPolicyRunner):
@@ -55,6 +54,8 @@ class M3imicRunner(OnPolicyRunner):
         prune_checkpoints(Path(d), self.train_cfg.keep_last, self.train_cfg.keep_every)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None):
+        # rsl-rl unpickles with weights_only=False: first prove the file is data only (refused otherwise)
+        safe_torch_load(path)
         # a checkpoint written on one device resumes on another
         infos = super().load(path, load_cfg, strict, map_location or self.device)
         if infos and "env" in infos:
@@ -84,25 +85,6 @@ def _asdict(cfg: TrainConfig) -> dict:
     from dataclasses import asdict
 
     return asdict(cfg)
-
-
-def prune_checkpoints(run_dir: Path, keep_last: int, keep_every: int) -> None:
-    """Delete old checkpoints (44 MB each) but the newest ``keep_last`` and every ``keep_every``-th."""
-    if keep_last <= 0:
-        return
-    its = sorted(int(m.group(1)) for p in run_dir.glob("model_*.pt") if (m := CKPT.match(p.name)))
-    for it in its[:-keep_last]:
-        if keep_every <= 0 or it % keep_every != 0:
-            (run_dir / f"model_{it}.pt").unlink(missing_ok=True)
-
-
-def latest_checkpoint(run_dir: Path) -> Path | None:
-    best = None
-    for p in run_dir.glob("model_*.pt"):
-        m = CKPT.match(p.name)
-        if m and (best is None or int(m.group(1)) > best[0]):
-            best = (int(m.group(1)), p)
-    return best[1] if best else None
 
 
 def build(cfg: TrainConfig, split: str | None = None) -> tuple[M3imicEnv, MotionLibrary]:
@@ -177,7 +159,7 @@ def read_warm_start(path: str, policy: str | None = None, action_std: float | No
     noise set to ``action_std`` if given; read before anything is written, so that a bad file leaves
     no run folder behind."""
     try:
-        warm = torch.load(path, map_location="cpu", weights_only=False)
+        warm = safe_torch_load(path)
         if not isinstance(warm, dict) or "actor_state_dict" not in warm or "critic_state_dict" not in warm:
             raise ValueError("not a warm-start file (m3imic-export --warm-start): no actor/critic weights")
     except (OSError, RuntimeError, pickle.UnpicklingError, ValueError) as e:
