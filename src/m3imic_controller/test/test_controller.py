@@ -227,11 +227,9 @@ def test_a_precomputed_fall_check_belongs_to_its_state(runner):
 
 
 def test_non_finite_policy_output_holds_then_damps(runner):
-    class Flaky(torch.nn.Module):
-        def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-            return proprio[:, :29] * float("nan")
-
-    bad = PolicyRunner(torch.jit.script(Flaky()), runner.metadata)
+    bad = PolicyRunner.load(runner.source, backend="torch")
+    with torch.no_grad():
+        bad.net.mlp[-1].bias[0] = float("nan")  # every action NaN from the first tick
     ctl = make(bad, max_invalid_streak=5)
     loop = Loop(ctl).step(60)
     loop.refs = {"robot"}

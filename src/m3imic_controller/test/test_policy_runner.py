@@ -21,34 +21,42 @@ def test_artifact_has_the_real_interface(runner):
     np.testing.assert_array_equal(runner.kp, robot.KP)
 
 
+def _rewrite_metadata(src, dst, edit):
+    """A copy of artifact ``src`` with its metadata changed by ``edit(meta)`` (the weights as they are)."""
+    from safetensors.numpy import load_file, save_file
+
+    meta = artifact.read_metadata(src)
+    edit(meta)
+    save_file(load_file(str(src)), str(dst), metadata={artifact.METADATA_KEY: json.dumps(meta)})
+    return dst
+
+
 def test_mismatching_metadata_is_refused_naming_what_differs(tmp_path, artifact_path):
-    module = torch.jit.load(str(artifact_path))
-    meta = artifact.read_metadata(artifact_path)
-    meta["robot"]["joint_names"][0], meta["robot"]["joint_names"][1] = meta["robot"]["joint_names"][1], meta["robot"]["joint_names"][0]
-    meta["robot"]["kd"][5] *= 2.0
-    meta["robot"]["control_dt"] = 0.01
-    bad = tmp_path / "bad.pt"
-    torch.jit.save(module, str(bad), _extra_files={artifact.METADATA_FILE: json.dumps(meta)})
+    def edit(meta):
+        meta["robot"]["joint_names"][0], meta["robot"]["joint_names"][1] = meta["robot"]["joint_names"][1], meta["robot"]["joint_names"][0]
+        meta["robot"]["kd"][5] *= 2.0
+        meta["robot"]["control_dt"] = 0.01
+
+    bad = _rewrite_metadata(artifact_path, tmp_path / "bad.safetensors", edit)
     with pytest.raises(artifact.ArtifactError) as e:
         PolicyRunner.load(bad)
     msg = str(e.value)
     for field in ("robot.joint_names[0]", "robot.kd[5]", "robot.control_dt"):
         assert field in msg
+    bad = _rewrite_metadata(artifact_path, tmp_path / "eps.safetensors", lambda m: m["network"].update(normalizer_eps="x"))
+    with pytest.raises(artifact.ArtifactError, match="network.normalizer_eps"):
+        PolicyRunner.load(bad)
 
 
-def test_wrong_output_size_is_refused(tmp_path):
-    class Bad(torch.nn.Module):
-        def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-            return proprio[:, :12]
-
-    p = tmp_path / "bad_io.pt"
-    artifact.save_artifact(p, torch.jit.script(Bad()), {"note": "wrong output"})
-    with pytest.raises(artifact.ArtifactError, match=r"returns shape \(1, 12\)"):
-        PolicyRunner.load(p)
+def test_sha256_pin_is_checked_before_anything_else(artifact_path):
+    digest = artifact.sha256(artifact_path)
+    assert PolicyRunner.load(artifact_path, sha256=digest).backend == "numpy"
+    with pytest.raises(artifact.ArtifactError, match="is not the pinned"):
+        PolicyRunner.load(artifact_path, sha256="ab" * 32)
 
 
 def test_missing_default_artifact_says_how_to_pass_one(monkeypatch, tmp_path):
-    monkeypatch.setattr(artifact, "default_artifact_path", lambda: tmp_path / "policies" / "default.pt")
+    monkeypatch.setattr(artifact, "default_artifact_path", lambda: tmp_path / "policies" / "default.safetensors")
     with pytest.raises(artifact.ArtifactError) as e:
         policy_runner.resolve_policy_path("")
     assert "no default policy artifact" in str(e.value) and "policy:=" in str(e.value)
@@ -101,13 +109,13 @@ def test_action_command_is_training_target_map_bit_for_bit(runner):
 
 
 def test_encode_then_act_equals_forward_for_every_modality(artifact_path, switch_artifact_path):
-    """The per-tick path of an artifact with act() gives forward's numbers bit for bit, frozen or not."""
+    """The per-tick path (encode once, act per tick) gives forward's numbers bit for bit."""
     gen = torch.Generator().manual_seed(3)
     for path in (artifact_path, switch_artifact_path):
         assert artifact.read_metadata(path)["interface"]["methods"] == ["forward", "encode", "act"]
-        for freeze in (True, False):
-            r = PolicyRunner.load(path, freeze=freeze)
-            assert r.use_act
+        for backend in ("numpy", "torch"):
+            r = PolicyRunner.load(path, backend=backend)
+            assert r.use_act and r.backend == backend
             for m in layout.MODALITIES:
                 w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
                 p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
@@ -122,47 +130,25 @@ def test_encode_then_act_equals_forward_for_every_modality(artifact_path, switch
     assert float(np.abs(r.act(z_robot, p) - r.infer(torch.zeros(1, layout.WINDOW_DIMS["human"]), p, "human")).min()) > 0.5
 
 
-def test_legacy_artifact_without_act_loads_and_runs_forward(tmp_path, runner):
-    """An artifact exported before act() (no interface entry) still runs, via forward, with the same numbers."""
-    from m3imic_controller.testing import make_test_artifact
-
-    old = make_test_artifact(tmp_path / "legacy.pt", seed=0, action_gain=0.1, legacy=True)  # = artifact_path's weights
-    assert "interface" not in artifact.read_metadata(old)
-    r = PolicyRunner.load(old)
-    assert not r.use_act and not hasattr(r.module, "act")
-    assert runner.use_act
+def test_forward_path_gives_the_same_numbers(runner):
+    fwd = PolicyRunner.load(runner.source, use_act=False)
+    assert not fwd.use_act
     for m in layout.MODALITIES:
         w, p = torch.randn(1, layout.WINDOW_DIMS[m]), torch.randn(1, 96)
-        assert np.array_equal(r.infer(w, p, m), runner.act(runner.encode(w, m), p))
-    assert not PolicyRunner.load(runner.source, use_act=False).use_act  # forced forward path
+        assert np.array_equal(fwd.infer(w, p, m), runner.act(runner.encode(w, m), p))
 
 
-def test_act_that_is_not_the_forward_pass_is_refused(tmp_path):
-    class Inconsistent(torch.nn.Module):
-        def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-            return proprio[:, :29] * 0.1
-
-        @torch.jit.export
-        def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
-            return window[:, :64]
-
-        @torch.jit.export
-        def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
-            return proprio[:, :29] * 0.1 + latent[:, :29]
-
-    p = tmp_path / "inconsistent.pt"
-    artifact.save_artifact(p, torch.jit.script(Inconsistent()), {"note": "act != forward"})
-    with pytest.raises(artifact.ArtifactError, match=r"act\(encode\(window, 0\), proprio\) differs from forward"):
-        PolicyRunner.load(p)
-    assert not PolicyRunner.load(p, use_act=False).use_act  # forward alone is fine
+def test_format_1_artifact_is_refused_with_the_conversion_command(tmp_path):
+    old = tmp_path / "old.pt"
+    torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), str(old))
+    with pytest.raises(artifact.ArtifactError, match="format 1.*m3imic-export --from-torchscript"):
+        PolicyRunner.load(old)
 
 
 def test_non_finite_policy_output_raises(runner):
-    class NaNPolicy(torch.nn.Module):
-        def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
-            return proprio[:, :29] * float("nan")
-
-    r = PolicyRunner(torch.jit.script(NaNPolicy()), runner.metadata)
+    r = PolicyRunner(PolicyRunner.load(runner.source, backend="torch").net, runner.metadata)
+    with torch.no_grad():
+        r.net.mlp[-1].bias[4] = float("nan")
     with pytest.raises(PolicyOutputError, match="non-finite"):
         r.infer(torch.zeros(1, 290), torch.zeros(1, 96), "robot")
 
@@ -179,8 +165,11 @@ def test_the_training_export_loads_and_runs(tmp_path):
         hidden_dims=sizes["policy"], ae_hidden=sizes["encoder"], activation="elu", obs_normalization=True,
         distribution_cfg={"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "log"},
     ).eval()  # fmt: skip
-    p = tmp_path / "exported.pt"
-    artifact.save_artifact(p, export.scripted_policy(actor), {"note": "untrained export"})
+    from m3imic_train.models import DeployedPolicy
+
+    p = tmp_path / "exported.safetensors"
+    artifact.save_artifact(p, export.deployed_weights(DeployedPolicy(actor)), {"note": "untrained export"},
+                           float(actor.obs_normalizer.eps))  # fmt: skip
     assert artifact.read_metadata(p)["interface"]["methods"] == ["forward", "encode", "act"]
     r = PolicyRunner.load(p)
     assert r.use_act
@@ -189,7 +178,7 @@ def test_the_training_export_loads_and_runs(tmp_path):
         a = r.infer(w, pr, m)
         assert np.array_equal(r.act(r.encode(w, m), pr), a)
         with torch.no_grad():
-            expected = export.scripted_policy(actor)(w, pr, layout.MODALITIES.index(m))
+            expected = DeployedPolicy(actor)(w, pr, layout.MODALITIES.index(m))
         np.testing.assert_allclose(a, expected.numpy().reshape(-1), rtol=1e-5, atol=1e-6)
 
 
@@ -200,7 +189,7 @@ def _shipped_path():
     return path
 
 
-def test_shipped_policy_runs_in_the_numpy_twin_with_torchscripts_commands():
+def test_shipped_policy_runs_in_the_numpy_twin_with_torchs_commands():
     path = _shipped_path()
     fast, ref = PolicyRunner.load(path), PolicyRunner.load(path, backend="torch")
     assert (fast.backend, fast.backend_note) == ("numpy", "")
@@ -221,20 +210,17 @@ def test_shipped_policy_runs_in_the_numpy_twin_with_torchscripts_commands():
             np.testing.assert_allclose(fast.action_command(a_fast).position, ref.action_command(a_ref).position, atol=1e-5)
 
 
-def test_twin_falls_back_to_torchscript_for_other_layouts_and_wrong_numbers(artifact_path, monkeypatch):
-    r = PolicyRunner.load(artifact_path)  # the test artifact is not a DeployedPolicy
-    assert r.backend == "torch" and "not a DeployedPolicy layout" in r.backend_note
+def test_twin_falls_back_to_torch_when_its_numbers_differ(artifact_path, monkeypatch):
     with pytest.raises(ValueError, match="backend 'onnx': one of numpy, torch"):
         PolicyRunner.load(artifact_path, backend="onnx")
-    path = _shipped_path()
-    real = policy_runner.NumpyPolicy.from_module
+    real = policy_runner.NumpyPolicy.from_weights
 
-    def off_by_a_bit(module):  # a twin whose arithmetic is not the module's (e.g. another activation)
-        twin = real(module)
+    def off_by_a_bit(weights, eps):  # a twin whose arithmetic is not the network's (e.g. another activation)
+        twin = real(weights, eps)
         twin.actor[-1][1][:] += 1e-3
         return twin
 
-    monkeypatch.setattr(policy_runner.NumpyPolicy, "from_module", staticmethod(off_by_a_bit))
-    r = PolicyRunner.load(path)
+    monkeypatch.setattr(policy_runner.NumpyPolicy, "from_weights", staticmethod(off_by_a_bit))
+    r = PolicyRunner.load(artifact_path)
     assert r.backend == "torch" and r.twin is None
-    assert "differs from TorchScript by 0.001" in r.backend_note, r.backend_note
+    assert "differs from torch by 0.001" in r.backend_note, r.backend_note

@@ -213,7 +213,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{lib.num_segments} segments, {cfg.env.num_envs} envs -> {run_dir}")  # fmt: skip
     runner = M3imicRunner(env, cfg, str(run_dir))
     if ckpt is not None:
-        runner.load(str(ckpt))
+        try:
+            runner.load(str(ckpt))
+        except ValueError as e:
+            env.close()
+            print(f"m3imic-train: cannot resume: {e}", file=sys.stderr)
+            return 2
         print(f"m3imic-train: resumed from {ckpt} at iteration {runner.current_learning_iteration}")
     elif warm is not None:
         try:

@@ -81,14 +81,15 @@ def test_short_run_resume_and_export(tmp_path):
     assert second["infos"]["env"]["curriculum"]["env_steps"] > first["infos"]["env"]["curriculum"]["env_steps"]
 
     # export -> reload gives the actor's deterministic actions, for every modality's encoder
-    out = tmp_path / "policy.pt"
+    out = tmp_path / "policy.safetensors"
     export.export(ck2, out)
     policy, meta = artifact.load_artifact(out)
     assert meta["provenance"]["iteration"] == 2
     # env steps as counted by the environment, not re-derived from the (changeable) env count
     assert meta["provenance"]["env_steps"] == second["infos"]["env"]["curriculum"]["env_steps"] == 2 * 4 * 6 + 3 * 6
     actor, _ = export.actor_from_checkpoint(ck2)
-    twin = NumpyPolicy.from_module(policy)
+    twin, _ = artifact.load_artifact(out, backend="numpy")
+    assert isinstance(twin, NumpyPolicy)
     assert np.abs(twin.mean).max() > 0  # a trained normaliser (not the identity), so its arithmetic is checked
     lib = MotionLibrary.from_folder(ds, split="train")
     env = M3imicEnv(EnvConfig(num_envs=3, nthread=1).evaluation(), lib)
@@ -109,8 +110,8 @@ def test_short_run_resume_and_export(tmp_path):
     env.close()
 
     # --average-with: the artifact is the mean of the checkpoints' actor weights; other networks are refused
-    assert export.main([str(ck2), "--average-with", str(ck), "-o", str(tmp_path / "avg.pt")]) == 0
-    _, avg_meta = artifact.load_artifact(tmp_path / "avg.pt")
+    assert export.main([str(ck2), "--average-with", str(ck), "-o", str(tmp_path / "avg.safetensors")]) == 0
+    _, avg_meta = artifact.load_artifact(tmp_path / "avg.safetensors")
     assert avg_meta["provenance"]["averaged_with"] == [f"{ck.parent.name}/{ck.name}"]
     assert avg_meta["provenance"]["iteration"] == 2 and "average_weights" not in avg_meta["provenance"]
     avg_actor, _ = export.actor_from_checkpoint(ck2, [ck])
@@ -121,21 +122,21 @@ def test_short_run_resume_and_export(tmp_path):
     # --weights: CHECKPOINT's first, normalised; recorded in the provenance
     w_actor, _ = export.actor_from_checkpoint(ck2, [ck], weights=[3.0, 1.0])
     torch.testing.assert_close(w_actor.state_dict()[key], 0.75 * b + 0.25 * a)
-    assert export.main([str(ck2), "--average-with", str(ck), "--weights", "3", "1", "-o", str(tmp_path / "w.pt")]) == 0
-    assert artifact.load_artifact(tmp_path / "w.pt")[1]["provenance"]["average_weights"] == [3.0, 1.0]
+    assert export.main([str(ck2), "--average-with", str(ck), "--weights", "3", "1", "-o", str(tmp_path / "w.safetensors")]) == 0
+    assert artifact.load_artifact(tmp_path / "w.safetensors")[1]["provenance"]["average_weights"] == [3.0, 1.0]
     with pytest.raises(ValueError, match="1 weights for 2 checkpoints"):
         export.actor_from_checkpoint(ck2, [ck], weights=[1.0])
     with pytest.raises(ValueError, match="non-negative"):
         export.actor_from_checkpoint(ck2, [ck], weights=[1.0, -1.0])
-    assert export.main([str(ck2), "--weights", "1", "-o", str(tmp_path / "y.pt")]) == 2
-    assert not (tmp_path / "y.pt").exists()
+    assert export.main([str(ck2), "--weights", "1", "-o", str(tmp_path / "y.safetensors")]) == 2
+    assert not (tmp_path / "y.safetensors").exists()
     other = tmp_path / "other.pt"
     first["actor_state_dict"][key] = torch.zeros(3, 3)
     torch.save(first, other)
     with pytest.raises(ValueError, match=r"other\.pt: actor tensor mlp\.0\.weight is \(3, 3\)"):
         export.actor_from_checkpoint(ck2, [other])
-    assert export.main([str(ck2), "--average-with", str(tmp_path / "nope.pt"), "-o", str(tmp_path / "x.pt")]) == 2
-    assert not (tmp_path / "x.pt").exists()
+    assert export.main([str(ck2), "--average-with", str(tmp_path / "nope.pt"), "-o", str(tmp_path / "x.safetensors")]) == 2
+    assert not (tmp_path / "x.safetensors").exists()
 
 
 def test_checkpoint_retention(tmp_path):
@@ -178,7 +179,7 @@ def test_warm_start_from_half_precision_weights(tmp_path):
     assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "d"), "--init-from", str(tmp_path / "nope.pt")]) == 2
 
     # training on from a shipped artifact: actor from run a's exported policy, critic from run c's warm start
-    policy = tmp_path / "a.pt"
+    policy = tmp_path / "a.safetensors"
     export.export(train.latest_checkpoint(tmp_path / "a"), policy)
     warm_c = export.write_warm_start(train.latest_checkpoint(tmp_path / "c"), tmp_path / "warm_c.pt")
     assert train.main(["--config", str(cfg_file), "--run-dir", str(tmp_path / "e"), "--init-from", str(warm_c),
@@ -312,3 +313,64 @@ def test_bf16_is_used_only_where_it_measures_faster():
     native = {torch.float32: 1.0, torch.bfloat16: 0.5}
     assert not bf16_is_fast("cpu", timer=emulated.__getitem__)
     assert bf16_is_fast("cpu", timer=native.__getitem__)
+
+
+class _Marker:
+    """Unpickling this creates ``path``: the witness that a loader ran code from a file."""
+
+    def __init__(self, path):
+        self.path = path
+
+    def __reduce__(self):
+        import pathlib
+
+        return (pathlib.Path.touch, (pathlib.Path(self.path),))
+
+
+def test_crafted_checkpoints_are_refused_and_run_nothing(tmp_path, capsys):
+    """m3imic-export, --init-from and --resume read checkpoints as data only (weights_only)."""
+    ds = make_tiny_dataset(tmp_path / "ds")
+    marker = tmp_path / "ran"
+    evil = tmp_path / "evil.pt"
+    torch.save({"actor_state_dict": {}, "critic_state_dict": {}, "x": _Marker(marker)}, evil)
+    assert export.main([str(evil), "-o", str(tmp_path / "p.safetensors")]) == 2
+    assert "refused" in capsys.readouterr().err and not (tmp_path / "p.safetensors").exists()
+    cfg_file = tmp_path / "cfg.yaml"
+    _cfg(ds, tmp_path / "run", 1).to_yaml(cfg_file)
+    assert train.main(["--config", str(cfg_file), "--init-from", str(evil)]) == 2
+    assert "refused" in capsys.readouterr().err and not (tmp_path / "run").exists()
+    assert train.main(["--config", str(cfg_file)]) == 0
+    (tmp_path / "run" / "model_5.pt").write_bytes(evil.read_bytes())  # the newest checkpoint, crafted
+    assert train.main(["--config", str(cfg_file), "--resume", "--iterations", "7"]) == 2
+    assert "cannot resume" in capsys.readouterr().err and not marker.exists()
+
+
+def test_format_1_artifact_converts_with_the_same_numbers(tmp_path):
+    """--from-torchscript: the old artifact's weights and provenance, in the data-only format."""
+    import json
+    import warnings
+
+    from m3imic_train.models import DeployedPolicy
+
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg_file = tmp_path / "cfg.yaml"
+    _cfg(ds, tmp_path / "run", 1).to_yaml(cfg_file)
+    assert train.main(["--config", str(cfg_file)]) == 0
+    actor, _ = export.actor_from_checkpoint(train.latest_checkpoint(tmp_path / "run"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)
+        module = torch.jit.script(DeployedPolicy(actor).eval())
+        meta = {"artifact_version": 1, **artifact.expected_metadata(), "provenance": {"iteration": 7}}
+        old = tmp_path / "old.pt"
+        torch.jit.save(module, str(old), _extra_files={"metadata.json": json.dumps(meta)})
+    new = tmp_path / "new.safetensors"
+    assert export.main(["--from-torchscript", str(old), "-o", str(new)]) == 0
+    net, meta2 = artifact.load_artifact(new)
+    assert meta2["provenance"] == {"iteration": 7, "converted_from": "old.pt"}
+    for i, m in enumerate(layout.MODALITIES):
+        w, p = torch.randn(4, layout.WINDOW_DIMS[m]), torch.randn(4, layout.PROPRIOCEPTION_DIM)
+        torch.testing.assert_close(net(w, p, i), module(w, p, i), atol=1e-5, rtol=1e-5)
+    meta["robot"]["kp"][0] = 1.0  # made for other gains: refused, nothing written
+    torch.jit.save(module, str(old), _extra_files={"metadata.json": json.dumps(meta)})
+    assert export.main(["--from-torchscript", str(old), "-o", str(tmp_path / "other.safetensors")]) == 2
+    assert not (tmp_path / "other.safetensors").exists()
