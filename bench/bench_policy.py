@@ -26,7 +26,7 @@ missed tick the script prints each witness' longest gap over that period:
 when every CPU's witness stalled too, the virtual machine stopped (the
 host's doing), not the node. With ``realtime_priority`` the replayer runs
 under SCHED_FIFO two below it, as a robot's state bridge would.
-The policy is the shipped artifact (m3imic_core's ``default.pt``), whose
+The policy is the shipped artifact (m3imic_core's ``default.safetensors``), whose
 network the node runs in NumPy (``inference_backend``); ``--policy random``
 takes a random-weights artifact of the real sizes (m3imic_controller.testing),
 which the node runs in TorchScript (it is not a ``DeployedPolicy``), and
@@ -457,7 +457,7 @@ def main() -> int:
     if policy == "random":
         from m3imic_controller.testing import make_test_artifact
 
-        policy = str(make_test_artifact(work / "random_policy.pt", seed=0, action_gain=0.1))
+        policy = str(make_test_artifact(work / "random_policy.safetensors", seed=0, action_gain=0.1))
     rows = []
     with rosutil.DomainLease() as lease:
         if a.baseline_duration > 0:

@@ -96,7 +96,7 @@ def main() -> int:
     ap.add_argument("--sim-seconds", type=float, default=5.0)
     ap.add_argument("--train-envs", type=int, default=64)
     ap.add_argument("--data-clips", type=int, default=6)
-    ap.add_argument("--policy", default="", help="artifact for bench_policy (default: the shipped default.pt)")
+    ap.add_argument("--policy", default="", help="artifact for bench_policy (default: the shipped default.safetensors)")
     ap.add_argument("--skip", nargs="*", default=[], choices=["policy", "sim", "train", "data"])
     a = ap.parse_args()
     py = sys.executable

@@ -2,7 +2,7 @@
 """What E_vel (root linear velocity error, m/s) is made of, for an exported policy.
 
     source scripts/env.sh
-    python bench/velocity_error_breakdown.py src/m3imic_core/m3imic_core/policies/default.pt \\
+    python bench/velocity_error_breakdown.py src/m3imic_core/m3imic_core/policies/default.safetensors \\
         --dataset data/m3imic_dataset --clips 'amp_WalkandRun_*'
 
 Runs the evaluation env of ``m3imic-eval`` (curriculum and randomisation off, π^r) and splits the

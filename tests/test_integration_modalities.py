@@ -4,7 +4,7 @@ Each test starts the three installed executables (``tests/conftest.py``
 ``start_node``: their own ROS domain, localhost only) through
 ``m3imic_bringup.stack.StackRun`` — the runner of ``make demo`` — resets the
 robot to the first frame of the built-in registry walk clip, tracks 2 s of
-it with the shipped policy (``m3imic_core/policies/default.pt``) and scores
+it with the shipped policy (``m3imic_core/policies/default.safetensors``) and scores
 the run from the sim's ground truth with ``m3imic_core.tracking_metrics``,
 the training evaluation's definitions.
 

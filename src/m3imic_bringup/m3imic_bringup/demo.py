@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=8.0, help="clip time to track [s] (capped by the clip)")
     ap.add_argument("--realtime", action="store_true", help="sim paced to the wall clock (default: lockstep)")
     ap.add_argument("--hold-base", action="store_true", help="hold the pelvis on the sim's gantry")
-    ap.add_argument("--policy", default="", help="policy artifact (default: the shipped default.pt)")
+    ap.add_argument("--policy", default="", help="policy artifact (default: the shipped default.safetensors)")
     ap.add_argument("--out", type=Path, default=Path("outputs/demo"), help="output folder")
     ap.add_argument("--no-video", action="store_true")
     ap.add_argument("--timeout", type=float, default=900.0, help="wall-clock limit per run [s]")

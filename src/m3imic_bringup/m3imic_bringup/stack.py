@@ -65,7 +65,7 @@ class StackConfig:
     seconds: float = 8.0  # of clip time to track (capped by the clip's length)
     clock_mode: str = "lockstep"
     hold_base: bool = False
-    policy: str = ""  # '' = the shipped m3imic_core/policies/default.pt
+    policy: str = ""  # '' = the shipped m3imic_core/policies/default.safetensors
     video_path: str = ""
     workdir: Path = Path("outputs/demo")
     sim_params: dict = field(default_factory=dict)  # extra sim_node parameters

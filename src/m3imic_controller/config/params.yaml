@@ -2,7 +2,7 @@
 # Every value here is the node's default unless commented otherwise; see README.md.
 policy_node:
   ros__parameters:
-    policy: ""                       # '' = m3imic_core/policies/default.pt (once the training campaign ships it)
+    policy: ""                       # '' = the shipped m3imic_core/policies/default.safetensors
     modality: robot                  # robot | human | ee; switch at run time: /policy/set_modality
     auto_enable: false               # true: track as soon as STANDBY and a fresh reference (demo only)
     ramp_duration: 3.0               # s, measured pose -> default pose

@@ -1,6 +1,6 @@
 """policy_node: the 50 Hz M3imic policy, a thin rclpy shell around PolicyController.
 
-    ros2 run m3imic_controller policy_node --ros-args -p modality:=ee -p policy:=/path/policy.pt
+    ros2 run m3imic_controller policy_node --ros-args -p modality:=ee -p policy:=/path/policy.safetensors
 
 Everything that decides anything lives in the ROS-free modules
 (:mod:`m3imic_controller.controller` and below); this node declares the
@@ -33,6 +33,7 @@ from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
 from m3imic_core import artifact, layout, robot
+from m3imic_core.parameters import unknown_parameters_error
 from m3imic_msgs.msg import EndEffectorReference, HumanPoseReference, JointCommand, PolicyStatus, RobotReference
 from m3imic_msgs.srv import SetModality
 
@@ -77,7 +78,8 @@ EXECUTORS = ("single_threaded", "events")  #: values of the executor parameter
 
 #: name -> (default, descriptor); declared up front, range-checked by rclpy
 PARAMETERS = {
-    "policy": ("", ParameterDescriptor(description="policy artifact (.pt from m3imic-export); '' = m3imic_core default", read_only=True)),
+    "policy": ("", ParameterDescriptor(description="policy artifact (.safetensors from m3imic-export); '' = m3imic_core default", read_only=True)),
+    "policy_sha256": ("", ParameterDescriptor(description="hex SHA-256 the policy file must have ('' = not pinned); checked before it is read", read_only=True)),
     "modality": ("robot", ParameterDescriptor(description="active reference modality: robot, human or ee (switch: /policy/set_modality)")),
     "auto_enable": (False, ParameterDescriptor(description="enabled from the start (else call /policy/enable)", read_only=True)),
     "ramp_duration": (3.0, _float("RAMP: measured pose -> default pose [s]", 0.0, 60.0)),
@@ -108,9 +110,9 @@ PARAMETERS = {
     "diagnostics_rate": (1.0, _float("/diagnostics rate [Hz]", 0.1, 10.0)),
     "stats_window": (500, _int("ticks over which status statistics are computed", 10, 100000)),
     "inference_backend": ("numpy", ParameterDescriptor(
-        description="run the network in NumPy (m3imic_core.numpy_policy; checked against the artifact's "
-                    "TorchScript at load, about half the time per tick; falls back to TorchScript for an artifact "
-                    "it cannot run, with a warning) or 'torch' (TorchScript always)", read_only=True)),
+        description="run the network in NumPy (m3imic_core.numpy_policy; checked against the torch network "
+                    "at load, about half the time per tick; falls back to torch, with a warning, if the two "
+                    "differ) or 'torch' (m3imic_core.torch_policy always)", read_only=True)),
     "torch_threads": (1, _int("threads of the network: torch intra-op and NumPy's BLAS (1: steadiest latency at batch 1)", 1, 64)),
     "realtime_priority": (0, ParameterDescriptor(
         description="SCHED_FIFO priority of the executor thread (1-99; 0 = normal scheduling), as deployed "
@@ -208,6 +210,9 @@ class PolicyNode(Node):
         self._lock = threading.RLock()  # see _locked (re-entered: a service sets a parameter)
         for name, (default, desc) in PARAMETERS.items():
             self.declare_parameter(name, default, desc)
+        unknown = unknown_parameters_error(getattr(self, "_parameter_overrides", {}) or {}, PARAMETERS)
+        if unknown:
+            raise ValueError(unknown)
         p = {name: self.get_parameter(name).value for name in PARAMETERS}
 
         if p["realtime_priority"] > 0:
@@ -219,7 +224,8 @@ class PolicyNode(Node):
             raise ValueError(f"parameter executor={p['executor']!r}: one of {', '.join(EXECUTORS)}")
         if p["inference_backend"] not in BACKENDS:
             raise ValueError(f"parameter inference_backend={p['inference_backend']!r}: one of {', '.join(BACKENDS)}")
-        self.runner = PolicyRunner.load(path, num_threads=p["torch_threads"], backend=p["inference_backend"])
+        self.runner = PolicyRunner.load(path, num_threads=p["torch_threads"], backend=p["inference_backend"],
+                                        sha256=p["policy_sha256"])  # fmt: skip
         if p["inference_backend"] == "numpy" and self.runner.backend != "numpy":
             self.get_logger().warning(f"inference_backend numpy: {self.runner.backend_note}")
         cfg = ControllerConfig(

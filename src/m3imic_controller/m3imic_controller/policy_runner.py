@@ -60,7 +60,7 @@ def resolve_policy_path(policy: str) -> Path:
     if not path.is_file():
         raise artifact.ArtifactError(
             f"no default policy artifact at {path}: the training campaign has not shipped one yet. "
-            "Pass one explicitly: `ros2 run m3imic_controller policy_node --ros-args -p policy:=/path/to/policy.pt` "
+            "Pass one explicitly: `ros2 run m3imic_controller policy_node --ros-args -p policy:=/path/to/policy.safetensors` "
             "(written by `m3imic-export`)."
         )
     return path

@@ -153,21 +153,31 @@ def test_without_policy_parameter_the_shipped_default_is_used_or_start_fails_cle
         return
     rig = Rig(ros_graph)  # publishes a robot state
     rig.wait_state("RAMP", 90.0, seen=True)  # runs on the default policy (validated at load)
-    assert "policies/default.pt" in proc.log_text()
+    assert "policies/default.safetensors" in proc.log_text()
+
+
+@pytest.mark.parametrize("params, words", [
+    ({"modalty": "human"}, "unknown parameter 'modalty' (did you mean 'modality'?)"),
+    ({"policy_sha256": "0" * 64}, "is not the pinned"),
+])
+def test_unknown_parameters_and_a_wrong_pin_are_refused_at_start(start_node, artifact_path, params, words):
+    proc = start_node(PKG, EXE, parameters={"policy": str(artifact_path), **params})
+    assert proc.proc.wait(60) == 1
+    assert words in proc.log_text()
 
 
 def test_mismatching_artifact_is_refused_at_start_naming_what_differs(start_node, artifact_path, tmp_path):
     import json
 
-    import torch
+    from safetensors.numpy import load_file, save_file
 
     from m3imic_core import artifact
 
     meta = artifact.read_metadata(artifact_path)
     meta["robot"]["kp"][3] = 1.0
     meta["robot"]["joint_names"][0], meta["robot"]["joint_names"][6] = meta["robot"]["joint_names"][6], meta["robot"]["joint_names"][0]
-    bad = tmp_path / "other_robot.pt"
-    torch.jit.save(torch.jit.load(str(artifact_path)), str(bad), _extra_files={artifact.METADATA_FILE: json.dumps(meta)})
+    bad = tmp_path / "other_robot.safetensors"
+    save_file(load_file(str(artifact_path)), str(bad), metadata={artifact.METADATA_KEY: json.dumps(meta)})
     proc = start_node(PKG, EXE, parameters={"policy": str(bad)})
     assert proc.proc.wait(60) == 1
     log = proc.log_text()

@@ -261,5 +261,5 @@ def load_artifact(path: str | os.PathLike, sha256_pin: str = "", backend: str = 
 
 
 def default_artifact_path() -> Path:
-    """The policy shipped with the stack (``m3imic_core/policies/default.pt``)."""
+    """The policy shipped with the stack (``m3imic_core/policies/default.safetensors``)."""
     return Path(__file__).parent / "policies" / "default.safetensors"

@@ -28,6 +28,7 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from m3imic_core import motion
+from m3imic_core.parameters import unknown_parameters_error
 from m3imic_reference import windows
 from m3imic_reference.alignment import G1_FORWARD, RobotPose
 from m3imic_reference.amass import AmassFormatError
@@ -319,6 +320,10 @@ def run(node_factory: Callable[[], Node], name: str, args: Sequence[str] | None 
     node = None
     try:
         node = node_factory()
+        unknown = unknown_parameters_error(getattr(node, "_parameter_overrides", {}) or {}, node._parameters)
+        if unknown:
+            node.destroy_node()
+            raise ConfigError(unknown)
     except FILE_ERRORS as e:
         rclpy.logging.get_logger(name).fatal(f"refusing to start: {e}")
         print(f"{name}: error: {e}", file=sys.stderr, flush=True)

@@ -292,6 +292,8 @@ def broken_cases(tmp_path):
          "pose_body has shape (25, 66)"),
         ("smplx_node", {}, "no file to play"),
         ("mocap_ee_node", {"live_mode": "predict"}, "live_mode"),
+        ("joint_replay_node", {"clip": str(motion.default_clip_path()), "alignsource": "none"},
+         "unknown parameter 'alignsource' (did you mean 'align_source'?)"),
     ]
     # wrong joint names in the project format
     clip = motion.MotionClip(fps=50.0, root_pos=good[:, :3], root_quat=np.tile([1.0, 0, 0, 0], (20, 1)),

@@ -25,6 +25,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose
 from m3imic_core import robot
+from m3imic_core.parameters import unknown_parameters_error
 from m3imic_core.pd import CommandError
 from m3imic_core.rotations import wxyz_to_xyzw, xyzw_to_wxyz
 from m3imic_msgs.msg import BodyPoses, JointCommand, SimStatus
@@ -58,7 +59,6 @@ QOS_COMMAND_REALTIME = QOS_RELIABLE_LAST
 # Commands, lockstep: each command is one control period, none may be dropped.
 QOS_COMMAND_LOCKSTEP = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
-_IGNORED_OVERRIDES = ("use_sim_time", "start_type_description_service")
 #: longest single wait, so a stop request (SIGINT/SIGTERM) is seen promptly
 _WAIT_CHUNK_S = 0.1
 #: lockstep: while waiting for a command, repeat the current state (same stamp,
@@ -163,11 +163,9 @@ class SimNode(Node):
                 values[name] = self.declare_parameter(name, default, desc).value
             except Exception as e:  # rclpy raises several types for range / type problems
                 raise ConfigError(f"parameter '{name}': {e}") from e
-        overrides = set(getattr(self, "_parameter_overrides", {}) or {})
-        unknown = sorted(o for o in overrides - set(values) if o not in _IGNORED_OVERRIDES
-                         and not o.startswith("qos_overrides."))  # fmt: skip
+        unknown = unknown_parameters_error(getattr(self, "_parameter_overrides", {}) or {}, values)
         if unknown:
-            raise ConfigError(f"unknown parameters {unknown}; known: {sorted(values)}")
+            raise ConfigError(unknown)
         values["dr_friction_scale"] = list(values["dr_friction_scale"])
         values["dr_mass_scale"] = list(values["dr_mass_scale"])
         return SimConfig(**values).validate()

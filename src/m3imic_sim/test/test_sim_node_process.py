@@ -218,7 +218,7 @@ def test_lockstep_command_received_while_paused_drives_the_first_period_after_re
         ({"physics_rate": 7000.0}, "physics_rate"),
         ({"state_rate": 30.0}, "state_rate=30 Hz must divide physics_rate=200 Hz"),
         ({"clock_mode": "warp"}, "clock_mode='warp' is not one of"),
-        ({"physics_rat": 100.0}, "unknown parameters ['physics_rat']"),
+        ({"physics_rat": 100.0}, "unknown parameter 'physics_rat' (did you mean 'physics_rate'?)"),
     ],
 )
 def test_bad_parameters_are_refused_at_start(ros_domain, start_node, params, words):

@@ -126,7 +126,7 @@ def parse_config(argv: list[str] | None) -> tuple[TrainConfig, argparse.Namespac
                          "actor, autoencoder, critic and normalisers; fresh optimizers, curriculum and counters")  # fmt: skip
     ap.add_argument("--init-actor-from", metavar="POLICY",
                     help="with --init-from: take the actor's encoders, normaliser and MLP from this exported policy "
-                         "(e.g. the shipped default.pt), the rest from the warm start")  # fmt: skip
+                         "(e.g. the shipped default.safetensors), the rest from the warm start")  # fmt: skip
     ap.add_argument("--action-std", type=float, metavar="STD",
                     help="with --init-from: start with this action noise std (rad, every joint) instead of the "
                          "warm start's (lowering it 0.42 -> 0.2 made loco_v6; docs/training.md)")  # fmt: skip
