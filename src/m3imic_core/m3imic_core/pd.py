@@ -21,6 +21,13 @@ from m3imic_core import robot
 #: gains above these are refused as absurd (5x the nominal ones)
 MAX_KP = 5.0 * robot.KP
 MAX_KD = 5.0 * robot.KD
+#: how far past the hard joint limits a position target may lie (rad): PD toward a target beyond
+#: the mechanical stop drives the joint into it at full torque
+POSITION_MARGIN = 0.1
+POSITION_MIN = robot.JOINT_LIMITS[:, 0] - POSITION_MARGIN
+POSITION_MAX = robot.JOINT_LIMITS[:, 1] + POSITION_MARGIN
+#: a velocity target beyond the motors' own limit is refused
+MAX_VELOCITY = robot.VELOCITY_LIMIT
 
 
 @dataclass
@@ -42,10 +49,12 @@ class JointCommand:
 
     @classmethod
     def damping(cls, kd: np.ndarray | None = None) -> "JointCommand":
-        """Passive damping: kp = 0, only velocity damping (safe fallback)."""
+        """Passive damping: kp = 0, only velocity damping (safe fallback). The position target
+        is the default pose, inside every limit, so that a bridge that checks targets (or a
+        driver that ignores kp = 0) never sees one outside them."""
         z = np.zeros(robot.NUM_JOINTS)
         kd = robot.DAMPING_KD if kd is None else kd
-        return cls(z.copy(), z.copy(), z.copy(), z.copy(), np.asarray(kd, dtype=np.float64).copy())
+        return cls(robot.DEFAULT_JOINT_POS.copy(), z.copy(), z.copy(), z.copy(), np.asarray(kd, dtype=np.float64).copy())
 
 
 class CommandError(ValueError):
@@ -53,7 +62,9 @@ class CommandError(ValueError):
 
 
 def validate_command(cmd: JointCommand) -> None:
-    """Raise :class:`CommandError` for wrong lengths, non-finite values or absurd gains."""
+    """Raise :class:`CommandError` for wrong lengths, non-finite values, absurd gains, position targets
+    past the hard limits (+ :data:`POSITION_MARGIN`), velocity targets past the motors' limits or
+    feed-forward past the effort limits; the message names the field and the joint."""
     n = robot.NUM_JOINTS
     for f in ("position", "velocity", "effort", "kp", "kd"):
         a = np.asarray(getattr(cmd, f))
@@ -69,6 +80,16 @@ def validate_command(cmd: JointCommand) -> None:
             j = bad[0]
             raise CommandError(
                 f"field '{f}' = {a[j]:.3g} for joint {robot.JOINT_NAMES[j]} is outside [0, {hi[j]:.3g}]"
+            )
+    for f, lo, hi, unit in (("position", POSITION_MIN, POSITION_MAX, "rad"),
+                            ("velocity", -MAX_VELOCITY, MAX_VELOCITY, "rad/s")):  # fmt: skip
+        a = np.asarray(getattr(cmd, f))
+        bad = np.flatnonzero((a < lo) | (a > hi))
+        if bad.size:
+            j = bad[0]
+            raise CommandError(
+                f"field '{f}' = {a[j]:.3g} {unit} for joint {robot.JOINT_NAMES[j]} is outside "
+                f"[{lo[j]:.3g}, {hi[j]:.3g}]" + (" (hard limits + margin)" if f == "position" else "")
             )
     bad = np.flatnonzero(np.abs(cmd.effort) > robot.EFFORT_LIMIT)
     if bad.size:

@@ -1,5 +1,7 @@
 """The scene: PD law, holding the default pose, sensors."""
 
+import re
+
 import mujoco
 import numpy as np
 import pytest
@@ -98,6 +100,31 @@ def test_command_validation_names_the_problem():
     bad.kd = bad.kd[:5]
     with pytest.raises(pd.CommandError, match="kd.*5 values"):
         pd.validate_command(bad)
+
+
+@pytest.mark.parametrize("field, joint, value, words", [
+    ("position", 0, 1e30, "position' = 1e+30 rad for joint left_hip_pitch_joint is outside"),
+    ("position", 3, robot.JOINT_LIMITS[3, 1] + 5.0, "hard limits + margin"),
+    ("velocity", 5, 1e30, "velocity' = 1e+30 rad/s for joint left_ankle_roll_joint"),
+    ("effort", 0, -1e4, "effort"),
+])
+def test_finite_but_absurd_commands_are_refused(field, joint, value, words):
+    """Targets past the mechanical stops drive joints into them at full torque: bounded, not only finite."""
+    bad = pd.JointCommand.hold()
+    getattr(bad, field)[joint] = value
+    with pytest.raises(pd.CommandError, match=re.escape(words)):
+        pd.validate_command(bad)
+    edge = pd.JointCommand.hold()
+    edge.position[:] = robot.JOINT_LIMITS[:, 1] + 0.5 * pd.POSITION_MARGIN  # within the margin: accepted
+    edge.velocity[:] = -robot.VELOCITY_LIMIT
+    pd.validate_command(edge)
+
+
+def test_damping_command_targets_lie_inside_the_soft_limits():
+    cmd = pd.JointCommand.damping()
+    pd.validate_command(cmd)
+    assert not cmd.kp.any()
+    assert (cmd.position >= robot.SOFT_JOINT_LIMITS[:, 0]).all() and (cmd.position <= robot.SOFT_JOINT_LIMITS[:, 1]).all()
 
 
 def test_missing_model_gives_clear_error(monkeypatch, tmp_path):
