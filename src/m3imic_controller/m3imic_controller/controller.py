@@ -154,7 +154,10 @@ class PolicyController:
         self._ramp_start: np.ndarray | None = None
         self._fade: _Fade | None = None  # STANDBY<->TRACKING
         self._switch: tuple[str, _Fade] | None = None  # (old modality, fade old -> new)
-        self.state_invalid_streak = 0
+        # consecutive invalid messages per robot-state stream: each is reset by a valid message of its
+        # own kind only, so a valid /imu cannot hide a stream of broken /joint_states (or the reverse)
+        self.joints_invalid_streak = 0
+        self.imu_invalid_streak = 0
         self.policy_invalid_streak = 0
         # counters for /policy/status
         self.dropped_references = 0
@@ -171,23 +174,24 @@ class PolicyController:
     def on_joint_state(self, names, position, velocity, now: float) -> str:
         """Store a /joint_states; returns '' or why it was rejected."""
         try:
-            q, dq = self._mapper.map(names, position, velocity)
+            q, dq = self._mapper.map(names, position, velocity, now)
         except InputRejected as e:
-            self.state_invalid_streak += 1
+            self.joints_invalid_streak += 1
             self._invalid(str(e))
             return str(e)
         self._joints = (q, dq, now)
-        self.state_invalid_streak = 0
+        self.joints_invalid_streak = 0
         return ""
 
     def on_imu(self, orientation_xyzw, angular_velocity, now: float) -> str:
         try:
             quat, gyro = parse_imu(orientation_xyzw, angular_velocity)
         except InputRejected as e:
-            self.state_invalid_streak += 1
+            self.imu_invalid_streak += 1
             self._invalid(str(e))
             return str(e)
         self._imu = (quat, gyro, now)
+        self.imu_invalid_streak = 0
         return ""
 
     def on_reference(self, modality: str, msg, now: float) -> str:
@@ -435,7 +439,7 @@ class PolicyController:
             reference_far_reason=far,
             fallen=bool(fallen),
             fall_reason=fallen,
-            invalid_streak=max(self.state_invalid_streak, self.policy_invalid_streak),
+            invalid_streak=max(self.joints_invalid_streak, self.imu_invalid_streak, self.policy_invalid_streak),
         )
 
     def tick(self, now: float) -> TickResult:

@@ -22,12 +22,27 @@ class InputRejected(ValueError):
     """A robot state message is unusable; the message says what and where."""
 
 
+#: a measured joint may lie this far past its hard limit (encoder offsets, compliance) and still be believed (rad)
+STATE_POSITION_MARGIN = 0.3
+#: measured joint speeds above this multiple of the motor's velocity limit are not physical
+STATE_VELOCITY_FACTOR = 3.0
+#: the pelvis IMU's gyro range (a common +/-2000 deg/s part): a larger rate is not a measurement (rad/s)
+MAX_GYRO = 35.0
+#: with an empty ``velocity`` (allowed by sensor_msgs/JointState) velocities are differenced from
+#: positions of messages at most this far apart (s); farther, or on the first message, they are 0
+MAX_DIFFERENCE_DT = 0.1
+_POS_LO = robot.JOINT_LIMITS[:, 0] - STATE_POSITION_MARGIN
+_POS_HI = robot.JOINT_LIMITS[:, 1] + STATE_POSITION_MARGIN
+_VEL_MAX = STATE_VELOCITY_FACTOR * robot.VELOCITY_LIMIT
+
+
 class JointStateMapper:
     """JointState (names, position, velocity) → (q, dq) in ``robot.JOINT_NAMES`` order."""
 
     def __init__(self) -> None:
         self._names: tuple[str, ...] | None = None
         self._index: np.ndarray | None = None
+        self._last: tuple[np.ndarray, float | None] | None = None  # last valid (q, arrival)
 
     def _index_for(self, names) -> np.ndarray:
         names = tuple(names)
@@ -42,19 +57,41 @@ class JointStateMapper:
             self._names = names
         return self._index
 
-    def map(self, names, position, velocity) -> tuple[np.ndarray, np.ndarray]:
+    def map(self, names, position, velocity, now: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """``(q, dq)``; raises :class:`InputRejected` naming the field and joint of a value that is not
+        finite or not physical (positions past the hard limits + margin, speeds past 3x the motors').
+        An empty ``velocity`` is differenced from the positions of the last message (arrival ``now``)."""
         idx = self._index_for(names)
         q = np.asarray(position, dtype=np.float64)
         dq = np.asarray(velocity, dtype=np.float64)
         n = len(names)
-        if q.shape != (n,) or dq.shape != (n,):
+        derived = dq.size == 0
+        if q.shape != (n,) or (dq.shape != (n,) and not derived):
             raise InputRejected(f"/joint_states: {n} names but {q.size} positions and {dq.size} velocities")
-        q, dq = q[idx], dq[idx]
-        for what, a in (("position", q), ("velocity", dq)):
+        q = q[idx]
+        checks = [("position", q, _POS_LO, _POS_HI, "rad")]
+        if not derived:
+            dq = dq[idx]
+            checks.append(("velocity", dq, -_VEL_MAX, _VEL_MAX, "rad/s"))
+        for what, a, lo, hi, unit in checks:
             bad = np.flatnonzero(~np.isfinite(a))
             if bad.size:
                 raise InputRejected(f"/joint_states: {what} of {robot.JOINT_NAMES[bad[0]]} is not finite")
+            bad = np.flatnonzero((a < lo) | (a > hi))
+            if bad.size:
+                j = bad[0]
+                raise InputRejected(f"/joint_states: {what} of {robot.JOINT_NAMES[j]} = {a[j]:.3g} {unit} "
+                                    f"is outside the plausible [{lo[j]:.3g}, {hi[j]:.3g}]")  # fmt: skip
+        if derived:
+            dq = self._difference(q, now)
+        self._last = (q, now)
         return q, dq
+
+    def _difference(self, q: np.ndarray, now: float | None) -> np.ndarray:
+        last = self._last
+        if last is None or now is None or last[1] is None or not 0.0 < now - last[1] <= MAX_DIFFERENCE_DT:
+            return np.zeros(robot.NUM_JOINTS)
+        return np.clip((q - last[0]) / (now - last[1]), -_VEL_MAX, _VEL_MAX)
 
 
 def parse_imu(orientation_xyzw, angular_velocity) -> tuple[np.ndarray, np.ndarray]:
@@ -63,6 +100,12 @@ def parse_imu(orientation_xyzw, angular_velocity) -> tuple[np.ndarray, np.ndarra
     w = np.asarray(angular_velocity, dtype=np.float64)
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(w))):
         raise InputRejected("/imu: orientation or angular_velocity is not finite")
+    if q.shape != (4,) or w.shape != (3,):
+        raise InputRejected(f"/imu: orientation has {q.size} values, angular_velocity {w.size}; expected 4 and 3")
+    big = np.flatnonzero(np.abs(w) > MAX_GYRO)
+    if big.size:
+        raise InputRejected(f"/imu: angular_velocity.{'xyz'[big[0]]} = {w[big[0]]:.3g} rad/s is beyond the "
+                            f"gyro's +/-{MAX_GYRO:g} rad/s")  # fmt: skip
     n = float(np.linalg.norm(q))
     if abs(n - 1.0) > 0.1:
         raise InputRejected(f"/imu: orientation has norm {n:.3g}, not a unit quaternion")

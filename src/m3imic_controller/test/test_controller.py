@@ -252,6 +252,56 @@ def test_invalid_joint_states_are_counted_and_damp_when_repeated(runner):
     assert ctl.sm.state is State.DAMPING and ctl.invalid_inputs == 4
 
 
+@pytest.mark.parametrize("field, value, words", [
+    ("joint_vel", 1e30, "velocity of left_hip_pitch_joint = 1e+30 rad/s is outside the plausible"),
+    ("joint_pos", 1e30, "position of left_hip_pitch_joint = 1e+30 rad is outside the plausible"),
+    ("gyro", 1e30, "angular_velocity.x = 1e+30 rad/s is beyond the gyro's"),
+])
+def test_finite_but_absurd_robot_state_is_rejected_naming_the_field(runner, field, value, words):
+    """1e30 joint velocities or gyro were taken as valid and gave ~1 s of saturated commands."""
+    ctl = make(runner, max_invalid_streak=3)
+    Loop(ctl).step(60)
+    q, dq, gyro = robot.DEFAULT_JOINT_POS.copy(), np.zeros(29), np.zeros(3)
+    {"joint_pos": q, "joint_vel": dq, "gyro": gyro}[field][0] = value
+    why = ctl.on_joint_state(NAMES, q, dq, 1.2) + ctl.on_imu((0, 0, 0, 1), gyro, 1.2)
+    assert words in why and ctl.invalid_inputs == 1
+    st = ctl.robot_state()
+    assert np.all(np.abs(st.joint_vel) < 100) and np.all(np.abs(st.ang_vel) < 100)  # the last valid state is kept
+
+
+def test_each_state_stream_resets_only_its_own_invalid_streak(runner):
+    """Valid /imu between broken /joint_states does not reset their streak (a broken joint stream still
+    trips DAMPING); valid /joint_states between an attacker's broken ones keep the robot running."""
+    ctl = make(runner, max_invalid_streak=3)
+    loop = Loop(ctl).step(60)
+    for i in range(5):  # a real publisher beside broken messages: never a trip
+        t = 1.2 + i * DT
+        ctl.on_joint_state(NAMES, np.full(29, np.nan), np.zeros(29), t)
+        ctl.on_joint_state(NAMES, robot.DEFAULT_JOINT_POS, np.zeros(29), t)
+        ctl.on_imu((0, 0, 0, 1), (0, 0, 0), t)
+        ctl.tick(t)
+    assert ctl.sm.state is not State.DAMPING and ctl.invalid_inputs == 5
+    for i in range(3):  # only broken joint states, valid IMU: trips
+        t = 1.4 + i * DT
+        ctl.on_joint_state(NAMES, np.full(29, np.nan), np.zeros(29), t)
+        ctl.on_imu((0, 0, 0, 1), (0, 0, 0), t)
+        ctl.tick(t)
+    assert ctl.sm.state is State.DAMPING and "3 invalid inputs" in ctl.sm.reason
+    assert loop  # (the loop only brought it to STANDBY)
+
+
+def test_joint_states_without_velocities_are_differenced():
+    """sensor_msgs/JointState allows an empty velocity array: velocities then come from positions."""
+    from m3imic_controller.state_inputs import JointStateMapper
+
+    m = JointStateMapper()
+    q0 = robot.DEFAULT_JOINT_POS.copy()
+    assert np.array_equal(m.map(NAMES, q0, [], 1.0)[1], np.zeros(29))  # nothing to difference yet
+    q1 = q0 + 0.01
+    np.testing.assert_allclose(m.map(NAMES, q1, [], 1.02)[1], np.full(29, 0.5))
+    assert np.array_equal(m.map(NAMES, q1, [], 2.0)[1], np.zeros(29))  # too far apart to difference
+
+
 def test_clock_jump_back_does_not_keep_an_old_reference_fresh(runner):
     """A simulator reset moves the clock back: the old time line's reference must not count as fresh."""
     ctl = make(runner)
