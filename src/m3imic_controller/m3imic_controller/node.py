@@ -40,6 +40,7 @@ from m3imic_msgs.srv import SetModality
 from m3imic_controller import reference_inputs as ri
 from m3imic_controller import thread_stats
 from m3imic_controller.controller import ControllerConfig, PolicyController
+from m3imic_controller.estop_latch import EstopLatch
 from m3imic_controller.policy_runner import BACKENDS, PolicyRunner, resolve_policy_path
 from m3imic_controller.safety import SafetyLimits
 from m3imic_controller.state_machine import State
@@ -79,6 +80,10 @@ EXECUTORS = ("single_threaded", "events")  #: values of the executor parameter
 #: name -> (default, descriptor); declared up front, range-checked by rclpy
 PARAMETERS = {
     "policy": ("", ParameterDescriptor(description="policy artifact (.safetensors from m3imic-export); '' = m3imic_core default", read_only=True)),
+    "estop_latch_file": ("", ParameterDescriptor(
+        description="file that records the active E-stop sources, re-engaged at start-up so that an E-stop "
+                    "survives a restart of this node (e.g. ~/.ros/m3imic/estop.json); '' = in memory only",
+        read_only=True)),
     "policy_sha256": ("", ParameterDescriptor(description="hex SHA-256 the policy file must have ('' = not pinned); checked before it is read", read_only=True)),
     "modality": ("robot", ParameterDescriptor(description="active reference modality: robot, human or ee (switch: /policy/set_modality)")),
     "auto_enable": (False, ParameterDescriptor(description="enabled from the start (else call /policy/enable)", read_only=True)),
@@ -250,6 +255,13 @@ class PolicyNode(Node):
             raise ValueError(f"parameter modality={p['modality']!r}: one of {', '.join(layout.MODALITIES)}")
         self.ctl = PolicyController(self.runner, cfg, p["modality"], self.now(), traced_observations=p["trace_observations"],
                                    encode_on_arrival=p["encode_on_arrival"])
+        self.estop_latch = EstopLatch(p["estop_latch_file"]) if p["estop_latch_file"] else None
+        if self.estop_latch is not None:
+            sources, note = self.estop_latch.load()
+            for source in sources:  # before any subscription or service exists: nothing can race it
+                self.ctl.set_estop(self.now(), source, True)
+            if note:
+                self.get_logger().error(note)
         self.period = float(self.runner.metadata["robot"]["control_dt"])  # the rate the policy was trained at
 
         # --- I/O
@@ -463,11 +475,20 @@ class PolicyNode(Node):
     @_locked
     def on_estop_topic(self, msg: Bool) -> None:
         ok, text = self.ctl.set_estop(self.now(), "topic", bool(msg.data))
+        self._save_estop()
         # (rclpy wants one severity per logging call site: two calls, not a chosen function)
         if msg.data:
             self.get_logger().error(f"/policy/estop topic true: {text}")
         else:
             self.get_logger().info(f"/policy/estop topic false: {text}")
+
+    def _save_estop(self) -> None:
+        if self.estop_latch is None:
+            return
+        try:
+            self.estop_latch.save(self.ctl.sm.estop_sources())
+        except OSError as e:  # the E-stop itself is in force; only its persistence failed
+            self.get_logger().error(f"E-stop latch {self.estop_latch.path} not written: {e}")
 
     # ----------------------------------------------------------- services
     @_locked
@@ -483,6 +504,7 @@ class PolicyNode(Node):
     @_locked
     def srv_estop(self, req, res):
         res.success, res.message = self.ctl.set_estop(self.now(), "service", bool(req.data))
+        self._save_estop()
         self.get_logger().warn(f"/policy/estop service {req.data}: {res.message}")
         return res
 

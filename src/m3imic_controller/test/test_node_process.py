@@ -396,6 +396,29 @@ def test_sim_ramp_standby_tracking_and_modality_switch(ros_graph, start_node, sw
     rig.wait_state("DAMPING", 10.0)
 
 
+def test_estop_survives_a_restart_of_the_node(ros_graph, start_node, artifact_path, tmp_path):
+    """With estop_latch_file, an E-stop given to one node process holds in the next one until released."""
+    latch = tmp_path / "estop.json"
+    rig = Rig(ros_graph)
+    params = {"policy": str(artifact_path), "ramp_duration": 0.2, "auto_enable": True, "estop_latch_file": str(latch),
+              "state_timeout": 1.0}  # fmt: skip
+    first = start_node(PKG, EXE, node_name="policy_node", parameters=params)
+    rig.wait_state("STANDBY", 60.0)
+    assert rig.call(rig.cli_estop, rig.SetBool.Request(data=True)).success
+    rig.wait_state("DAMPING", 10.0)
+    assert latch.is_file()
+    first.proc.kill()  # kill -9: no chance to clean up
+    first.proc.wait(10)
+    rig.status.clear()
+    start_node(PKG, EXE, node_name="policy_node", parameters=params)
+    rig.wait_state("DAMPING", 60.0, seen=True)
+    assert all(s.state == "DAMPING" for s in rig.status), [s.state for s in rig.status][:5]
+    res = rig.call(rig.cli_enable, rig.Trigger.Request())
+    assert not res.success and "E-stop" in res.message
+    assert rig.call(rig.cli_estop, rig.SetBool.Request(data=False)).success
+    assert not latch.exists()
+
+
 def test_lockstep_holds_ticks_for_a_lagging_reference(ros_graph, start_node, artifact_path):
     """lockstep_reference_wait: a reference that falls behind the lockstep clock holds the loop
     (no command, so the sim waits) instead of sending the policy to STANDBY; each held tick is bounded
