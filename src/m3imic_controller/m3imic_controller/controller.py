@@ -148,6 +148,8 @@ class PolicyController:
         self._fall_memo: tuple[RobotState, str] | None = None
         self._proprio_memo: tuple[RobotState, ri.ReferenceWindow, np.ndarray, object] | None = None
         self.refs: dict[str, ri.ReferenceWindow] = {}
+        self._unparsed: dict[str, tuple[object, float]] = {}  # modality -> (newest message, arrival), not parsed
+        self.stashed_references = 0  # messages of unused modalities kept unparsed (most are never parsed)
         self._latents: dict[str, tuple[ri.ReferenceWindow, object]] = {}  # modality -> (ref, its latent)
         self.zero = np.zeros(robot.NUM_JOINTS)
         self.last_action = self.zero.copy()  # effective action of the last command
@@ -195,8 +197,30 @@ class PolicyController:
         return ""
 
     def on_reference(self, modality: str, msg, now: float) -> str:
-        """Validate and store a reference message; returns '' or why it was dropped."""
+        """Validate and store a reference message; returns '' or why it was dropped. A modality no tick
+        uses is only kept as it came (:meth:`stash_if_inactive`) and parsed when it is needed."""
+        if self.stash_if_inactive(modality, msg, now):
+            return ""
         return self.store_reference(self.prepare_reference(modality, msg, now))
+
+    def stash_if_inactive(self, modality: str, msg, now: float) -> bool:
+        """Keep ``msg`` unparsed (newest only) if no tick uses ``modality`` now; True if kept.
+
+        The node subscribes to all three modalities, since a switch needs the new one's reference
+        before it happens; parsing every message of the inactive ones cost missed ticks under a
+        flood (163 at 766 msg/s). Now a switch parses the one newest message it needs."""
+        if modality in self._modalities_in_use():
+            return False
+        self._unparsed[modality] = (msg, now)
+        self.stashed_references += 1
+        return True
+
+    def _ref(self, modality: str) -> ri.ReferenceWindow | None:
+        """The newest reference window of ``modality``, parsing a stashed message first."""
+        stashed = self._unparsed.pop(modality, None)
+        if stashed is not None:
+            self.store_reference(self.prepare_reference(modality, *stashed))
+        return self.refs.get(modality)
 
     def prepare_reference(self, modality: str, msg, now: float) -> PreparedReference:
         """The work of a reference message that needs no shared state: parse and validate, its window,
@@ -284,7 +308,7 @@ class PolicyController:
         if st is None or self.sm.state not in (State.STANDBY, State.TRACKING):
             return False
         self._fall(st)
-        ref = self.refs.get(self.modality)
+        ref = self._ref(self.modality)
         if self.sm.state is State.TRACKING and ref is not None and self.runner.use_act:
             self._proprioception(st, ref)
         return True
@@ -292,7 +316,7 @@ class PolicyController:
     def fresh_reference(self, modality: str, now: float) -> ri.ReferenceWindow | None:
         """The newest reference of ``modality`` unless stale — or from the future, which after a
         clock jump back (a simulator reset) means it belongs to the old time line."""
-        ref = self.refs.get(modality)
+        ref = self._ref(modality)
         if ref is None:
             return None
         age = ref.age(now)
@@ -307,7 +331,7 @@ class PolicyController:
         return oldest <= self.cfg.state_timeout and newest >= -self.cfg.state_timeout
 
     def reference_age(self, now: float) -> float:
-        ref = self.refs.get(self.modality)
+        ref = self._ref(self.modality)
         return float("inf") if ref is None else ref.age(now)
 
     # -------------------------------------------------------------- services
@@ -341,7 +365,7 @@ class PolicyController:
             self._switch = None
             msg = f"modality {modality} (not tracking: takes effect when tracking starts)"
         self.modality = modality
-        ref = self.refs.get(modality)
+        ref = self._ref(modality)
         if self.encode_on_arrival and self.runner.use_act and ref is not None:
             self._latent(ref)  # its newest window, encoded now rather than in the next tick
         return True, msg
@@ -363,7 +387,7 @@ class PolicyController:
                 self._fade = None
 
     def _policy_action(self, st: RobotState, modality: str, now: float) -> np.ndarray | None:
-        ref = self.refs.get(modality)
+        ref = self._ref(modality)
         if ref is None:
             return None
         if self.runner.use_act:

@@ -445,6 +445,9 @@ class PolicyNode(Node):
                 self.get_logger().error(f"reference thread: {type(e).__name__}: {e}", throttle_duration_sec=1.0)
 
     def _handle_reference(self, modality: str, msg, now: float) -> None:
+        with self._lock:
+            if self.ctl.stash_if_inactive(modality, msg, now):  # no tick uses it: parsed only when one does
+                return
         # parse, window and (encode_on_arrival) latent outside the lock: with reference_thread beside a tick
         prep = self.ctl.prepare_reference(modality, msg, now)
         with self._lock:  # the swap, and what the new reference unblocks

@@ -449,3 +449,28 @@ def test_without_encode_on_arrival_the_tick_encodes_each_window_once(artifact_pa
     assert calls[n:] == ["ee", "robot"]  # the switch's two modalities, each encoded by the tick
     ctl.tick(loop.t)
     assert len(calls) == n + 2  # the same windows: latents reused
+
+
+def test_inactive_modalities_are_parsed_only_when_a_switch_needs_them(runner, monkeypatch):
+    """A flood on an unused modality's topic costs a dict store per message, not a parse."""
+    from m3imic_controller import reference_inputs as ri
+
+    parsed = []
+    real = ri.parse_reference
+    monkeypatch.setattr(ri, "parse_reference", lambda m, *a, **k: parsed.append(m) or real(m, *a, **k))
+    ctl = make(runner, modality_blend_duration=0.2)
+    loop = Loop(ctl).step(60)
+    loop.refs = {"robot"}
+    loop.step(20)
+    assert ctl.sm.state is State.TRACKING
+    parsed.clear()
+    for i in range(200):  # the human topic floods while robot is tracked
+        assert ctl.on_reference("human", ref_msg("human", loop.t), loop.t) == ""
+    assert parsed == [] and ctl.stashed_references == 200
+    ok, why = ctl.set_modality("human", loop.t)  # the newest stashed message is parsed for the switch
+    assert ok, why
+    assert parsed == ["human"]
+    loop.refs = {"human", "robot"}
+    loop.step(20)
+    assert ctl.modality == "human" and ctl.sm.state is State.TRACKING
+    assert all(np.isfinite(p).all() for p in loop.positions())
