@@ -124,3 +124,17 @@ def test_split_is_by_clip_deterministic_and_about_15_percent():
 def test_segments_cover_every_frame_once():
     segs = dataset.segments([{"frames": 120}, {"frames": 50}, {"frames": 1}])
     assert segs.tolist() == [[0, 0, 50], [0, 50, 100], [0, 100, 120], [1, 0, 50], [2, 0, 1]]
+
+
+def test_a_missing_or_empty_source_folder_is_an_error_naming_it(tmp_path, capsys):
+    """--shared pointing at nothing used to build the registry clips alone and exit 0."""
+    from m3imic_train.data import cli
+
+    (tmp_path / "shared" / "g1_moves").mkdir(parents=True)
+    for shared, words in ((tmp_path / "nowhere", "g1_moves: no such folder"),
+                          (tmp_path / "shared", "no *.csv files in it")):  # fmt: skip
+        out = tmp_path / "ds"
+        assert cli.main(["build", "--shared", str(shared), "--out", str(out), "--sources", "g1_moves", "--quiet"]) == 2
+        err = capsys.readouterr().err
+        assert words in err and str(shared) in err
+        assert not out.exists()  # nothing half-written

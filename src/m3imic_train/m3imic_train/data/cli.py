@@ -41,11 +41,18 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--build-seconds", type=float, default=None, help="measured from-scratch build time, s (default: the manifest's last full build)")
     a = p.parse_args(argv)
     if a.cmd == "build":
-        m = B.build(a.out, seed=a.seed, workers=a.workers, sources=tuple(a.sources), limit=a.limit,
-                    shared=a.shared, progress=not a.quiet, force=a.force)  # fmt: skip
+        try:
+            m = B.build(a.out, seed=a.seed, workers=a.workers, sources=tuple(a.sources), limit=a.limit,
+                        shared=a.shared, progress=not a.quiet, force=a.force)  # fmt: skip
+        except B.SourceError as e:
+            print(f"m3imic-data: {e}", file=sys.stderr)
+            return 2
         print(B.summary(m))
         print(f"dataset: {a.out.resolve()}")
-        return 0 if m["clips"] else 1
+        if not m["clips"]:
+            print("m3imic-data: no clip could be built (see the failures above)", file=sys.stderr)
+            return 1
+        return 0
     if a.cmd == "report":
         from .report import write_report
 
