@@ -209,15 +209,26 @@ def _npz_field(d, path: Path, name: str) -> np.ndarray:
     return np.asarray(d[name])
 
 
+def open_npz(path: str | os.PathLike, error: type[Exception]):
+    """``np.load`` of an .npz as data only, or ``error`` saying why not. A file that is not a zip
+    archive is named as such (NumPy would call it "pickled data", which it is not asked to load)."""
+    path = Path(path)
+    with open(path, "rb") as f:
+        magic = f.read(4)
+    if magic != b"PK\x03\x04":
+        raise error(f"{path}: not an npz archive (an .npz is a zip file; this one starts with {magic!r})")
+    try:
+        return np.load(path, allow_pickle=False)
+    except Exception as e:  # zipfile errors come in many types
+        raise error(f"{path}: not a readable npz ({e})") from None
+
+
 def load_npz(path: str | os.PathLike) -> MotionClip:
     """The project format or an mjlab-style npz (detected from its fields)."""
     path = Path(path)
     if not path.is_file():
         raise MotionFormatError(f"{path}: no such file")
-    try:
-        d = np.load(path, allow_pickle=False)
-    except Exception as e:  # zipfile/pickle errors come in many types
-        raise MotionFormatError(f"{path}: not a readable npz ({e})") from None
+    d = open_npz(path, MotionFormatError)
     with d:
         if "format" in d.files:
             tag = str(d["format"])

@@ -101,6 +101,9 @@ def test_bad_npz(tmp_path):
     with pytest.raises(motion.MotionFormatError, match="missing field 'body_pos_w'"):
         motion.load_npz(p)
     p.write_bytes(b"not a zip")
+    with pytest.raises(motion.MotionFormatError, match="not an npz archive"):
+        motion.load_npz(p)
+    p.write_bytes(b"PK\x03\x04 but truncated")  # a zip's magic, no archive
     with pytest.raises(motion.MotionFormatError, match="not a readable npz"):
         motion.load_npz(p)
     q = rotations.quat_normalize(np.ones((3, 4)))

@@ -112,10 +112,7 @@ def load_amass(path: str | os.PathLike, up_axis: str = "z") -> SmplxMotion:
         _fail(path, "no such file")
     if path.suffix.lower() != ".npz":
         _fail(path, f"unsupported extension {path.suffix!r} (expected an AMASS-format .npz)")
-    try:
-        d = np.load(path, allow_pickle=False)
-    except Exception as e:  # zipfile / pickle errors come in many types
-        raise AmassFormatError(f"{path}: not a readable npz ({e})") from None
+    d = motion.open_npz(path, AmassFormatError)
     with d:
         files = set(d.files)
         try:

@@ -95,7 +95,7 @@ def test_broken_files_name_file_and_problem(tmp_path, case):
 def test_not_an_npz(tmp_path):
     p = tmp_path / "x.npz"
     p.write_text("hello")
-    with pytest.raises(amass.AmassFormatError, match="not a readable npz"):
+    with pytest.raises(amass.AmassFormatError, match="not an npz archive"):
         amass.load_amass(p)
     with pytest.raises(amass.AmassFormatError, match="no such file"):
         amass.load_amass(tmp_path / "missing.npz")

@@ -24,6 +24,7 @@ import torch
 
 from m3imic_core import layout, robot
 from m3imic_core import observations as obs
+from m3imic_core.motion import open_npz
 
 SEGMENT_FRAMES = 50  # 1 s at 50 fps
 
@@ -61,8 +62,10 @@ class ClipArrays:
 def load_clip_arrays(path: Path, name: str | None = None) -> ClipArrays:
     """Read and check one dataset clip (.npz)."""
     try:
-        with np.load(path, allow_pickle=False) as d:
+        with open_npz(path, DatasetError) as d:
             arrays = {k: np.asarray(d[k], dtype=np.float64) for k in _REQUIRED if k in d.files}
+    except DatasetError:
+        raise
     except Exception as e:
         raise DatasetError(f"{path}: unreadable ({e})") from None
     missing = [k for k in _REQUIRED if k not in arrays]
