@@ -3,6 +3,8 @@
 policy_node:
   ros__parameters:
     policy: ""                       # '' = the shipped m3imic_core/policies/default.safetensors
+    policy_sha256: ""                # hex SHA-256 the policy file must have ('' = not pinned)
+    estop_latch_file: ""             # e.g. ~/.ros/m3imic/estop.json: the E-stop survives a restart; '' = in memory
     modality: robot                  # robot | human | ee; switch at run time: /policy/set_modality
     auto_enable: false               # true: track as soon as STANDBY and a fresh reference (demo only)
     ramp_duration: 3.0               # s, measured pose -> default pose
@@ -25,7 +27,7 @@ policy_node:
     status_rate: 10.0                # Hz, /policy/status (wall clock)
     diagnostics_rate: 1.0            # Hz, /diagnostics (wall clock)
     stats_window: 500                # ticks in the status statistics
-    inference_backend: numpy         # numpy: the network in NumPy (checked against TorchScript at load); torch: TorchScript
+    inference_backend: numpy         # numpy: the network in NumPy (checked against torch at load); torch: m3imic_core.torch_policy
     torch_threads: 1
     realtime_priority: 0             # SCHED_FIFO priority (1-99) of the control thread; 0 = off
     encode_on_arrival: false         # true: encode reference windows in their callback, not in the tick

@@ -229,13 +229,25 @@ def test_states_tracking_stale_estop_and_malformed_references(ros_graph, start_n
     assert good
     before_cmd = len(rig.commands)
     dropped0 = rig.status[-1].dropped_references
-    for bad in ({"robot": nan_robot}, {"human": renamed_human}, {"ee": future_ee}, {"ee": short_ee}):
-        rig.bad = bad
-        n0 = rig.status[-1].dropped_references
-        assert ros_graph.spin_until(lambda: rig.status[-1].dropped_references >= n0 + 3, 10.0), bad
+    rig.bad = {"robot": nan_robot}  # the active modality's: parsed and dropped as they come
+    assert ros_graph.spin_until(lambda: rig.status[-1].dropped_references >= dropped0 + 3, 10.0)
+    invalid = rig.status[-1].invalid_inputs
+    assert invalid >= 3
+    # the other modalities' are kept unparsed (a flood there costs no parsing) ...
+    rig.bad = {"human": renamed_human, "ee": future_ee}
+    ros_graph.spin_for(1.0)
+    n0 = rig.status[-1].dropped_references
+    rig.bad = {"human": renamed_human, "ee": short_ee}
+    ros_graph.spin_for(1.0)
+    assert rig.status[-1].dropped_references == n0
+    # ... until a switch needs one: the newest is parsed, dropped, and the switch refused
+    for m in ("human", "ee"):
+        res = rig.call(rig.cli_modality, rig.SetModality.Request(modality=m))
+        assert not res.success and "no fresh reference" in res.message, res.message
     rig.bad = {}
-    assert rig.status[-1].dropped_references >= dropped0 + 12
-    assert rig.status[-1].invalid_inputs >= 9  # the future stamp is dropped but is not malformed content
+    ros_graph.spin_for(0.5)
+    assert rig.status[-1].dropped_references == n0 + 2 and rig.status[-1].modality == "robot"
+    assert rig.status[-1].invalid_inputs >= invalid + 2
     rig.check_commands(before_cmd)
 
     # good references again: tracking resumes (the NaN ones may have replaced good ones in the depth-1 queue)

@@ -26,11 +26,18 @@ starts, two seeds of one policy were 5 points apart). Per episode:
   gravity), ``end_effector_height``, ``anchor_drift`` where configured) or
   ``orientation_45`` (the success criterion alone).
 
-The policy is the exported artifact (TorchScript), i.e. exactly what the
-policy node runs; the observations are built by the training environment.
-Writes a markdown table (overall, then per clip: an overall success figure
-hides which motions fail — on the locomotion set it is the jogs), a JSON file
-and a plot to ``--out``.
+* drift — the world-frame horizontal distance between the robot's pelvis and
+  the reference's at the episode's end, and the travel ratio: the robot's
+  pelvis displacement over the reference's (episodes whose reference moves
+  at least 0.5 m). The paper's metrics are root-relative, so a robot that
+  marches in place while its reference walks away scores well on them.
+
+The policy is the exported artifact, the network the policy node runs; the
+observations are built by the training environment. ``--dataset`` is any
+folder built by ``m3imic-data`` (a user's own motion too). Writes markdown
+tables (overall, per motion category — registry locomotion, G1-moves dance
+and karate, Bandai human capture — and per clip: an overall success figure
+hides which motions fail), a JSON file and a plot to ``--out``.
 """
 
 from __future__ import annotations
@@ -54,6 +61,16 @@ ANCHOR = tracking_metrics.ANCHOR
 OBS_GROUP = {"robot": "ref_robot", "human": "ref_human", "ee": "ref_ee"}
 #: why an episode failed, first reason first (the training terminations, then the 45 deg success test)
 FAILURE_REASONS = ("anchor_height", "orientation", "end_effector_height", "anchor_drift", "orientation_45")
+#: episodes whose reference pelvis moves less than this (m) have no travel ratio
+MIN_TRAVEL_M = 0.5
+#: motion categories by clip-id prefix (the dataset's sources, dance and karate apart), first match wins
+CATEGORIES = (("amp_", "locomotion (registry)"), ("g1moves_dance", "dance (G1-moves)"),
+              ("g1moves_karate", "karate (G1-moves)"), ("bandai_", "human capture (Bandai BVH)"))  # fmt: skip
+
+
+def category_of(clip_name: str) -> str:
+    """The motion category of a dataset clip (``other`` for a folder of a user's own motion)."""
+    return next((c for prefix, c in CATEGORIES if clip_name.startswith(prefix)), "other")
 
 
 @dataclass
@@ -68,6 +85,8 @@ class EpisodeMetrics:
     error_curve_mm: np.ndarray  # (T,) mean mpkpe over running episodes per step
     clip: np.ndarray  # (E,) index of the clip the episode ran on
     failure: np.ndarray  # (E,) index into FAILURE_REASONS of a failed episode's first reason, -1 if it succeeded
+    drift_m: np.ndarray  # (E,) world-frame horizontal pelvis distance robot - reference at the episode's end
+    travel: np.ndarray  # (E,) robot / reference horizontal pelvis displacement over the episode (NaN: < 0.5 m)
 
     def summary(self, mask: np.ndarray | None = None) -> dict[str, float]:
         """Means over the episodes (those where ``mask`` is true, if given)."""
@@ -81,6 +100,8 @@ class EpisodeMetrics:
             "speed_mps": float(self.speed_mps[m].mean()),
             "ref_speed_mps": float(self.ref_speed_mps[m].mean()),
             "episode_s": float(self.length_s[m].mean()),
+            "drift_m": float(self.drift_m[m].mean()),
+            "travel_ratio": float(np.nanmean(self.travel[m])) if np.isfinite(self.travel[m]).any() else float("nan"),
             "failures": {r: int((self.failure[m] == i).sum()) for i, r in enumerate(FAILURE_REASONS)
                          if (self.failure[m] == i).any()},  # fmt: skip
         }
@@ -104,6 +125,7 @@ def run_episodes(env: M3imicEnv, policy, modality: str, end_at_violation: bool =
     steps = torch.zeros(N)
     curve = []
     clip = env.clip.clone()  # episodes start at their reset points; one episode per env
+    start = last = None  # (robot, reference) world pelvis xy at the first step / at each env's last active step
     obs = env.get_observations()
     with torch.inference_mode():
         for _ in range(env.max_episode_length):
@@ -117,6 +139,11 @@ def run_episodes(env: M3imicEnv, policy, modality: str, end_at_violation: bool =
             ref_speed = torch.linalg.norm(s.ref_body_lin_vel[:, ANCHOR, :2], dim=-1)
             for k, v in (("mpkpe", mpkpe), ("mpjae", mpjae), ("vel", vel), ("speed", speed), ("ref_speed", ref_speed)):
                 sums[k] += torch.where(active, v, torch.zeros_like(v))
+            xy = (s.body_pos[:, ANCHOR, :2].clone(), s.ref_body_pos[:, ANCHOR, :2].clone())
+            if start is None:
+                start, last = xy, (xy[0].clone(), xy[1].clone())
+            for held, now in zip(last, xy):
+                held[active] = now[active]
             steps += active.float()
             curve.append(float(1000.0 * mpkpe[active].mean()) if active.any() else np.nan)
             ended = dones & active
@@ -133,6 +160,9 @@ def run_episodes(env: M3imicEnv, policy, modality: str, end_at_violation: bool =
             if not active.any():
                 break
     n = steps.clamp_min(1)
+    robot_travel = torch.linalg.norm(last[0] - start[0], dim=-1)
+    ref_travel = torch.linalg.norm(last[1] - start[1], dim=-1)
+    travel = torch.where(ref_travel >= MIN_TRAVEL_M, robot_travel / ref_travel.clamp_min(1e-9), torch.nan)
     return EpisodeMetrics(
         success=(~failed).numpy(),
         mpkpe_mm=(1000.0 * sums["mpkpe"] / n).numpy(),
@@ -144,6 +174,8 @@ def run_episodes(env: M3imicEnv, policy, modality: str, end_at_violation: bool =
         error_curve_mm=np.array(curve),
         clip=clip.numpy(),
         failure=reason.numpy(),
+        drift_m=torch.linalg.norm(last[0] - last[1], dim=-1).numpy(),
+        travel=travel.numpy(),
     )
 
 
@@ -186,19 +218,48 @@ def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], mo
                 env.close()
             results["splits"][split][modality] = {**m.summary(), "error_curve_mm": m.error_curve_mm.tolist()}
             results["splits"][split]["per_clip"][modality] = m.per_clip(list(lib.clip_names))
+            cats = np.array([category_of(n) for n in lib.clip_names])[m.clip]
+            results["splits"][split].setdefault("per_category", {})[modality] = {
+                c: m.summary(cats == c) for c in dict.fromkeys(cats.tolist())}  # fmt: skip
     return results
 
 
+MODALITY_NAMES = {"robot": "π^r (robot)", "human": "π^h (human)", "ee": "π^e (end-effector)"}
+_HEADER = ("| episodes | success (%) | E_mpkpe (mm) | E_mpjae (rad) | E_vel (m/s) | mean episode (s) "
+           "| drift at end (m) | travel robot / ref |")  # fmt: skip
+
+
+def _row(r: dict) -> str:
+    travel = "" if math.isnan(r["travel_ratio"]) else f"{r['travel_ratio']:.2f}"
+    return (f"{r['episodes']} | {r['success_pct']:.1f} | {r['mpkpe_mm']:.1f} | {r['mpjae_rad']:.3f} | "
+            f"{r['vel_mps']:.3f} | {r['episode_s']:.2f} | {r['drift_m']:.2f} | {travel} |")  # fmt: skip
+
+
 def markdown_table(results: dict) -> str:
-    lines = ["| split | modality | episodes | success (%) | E_mpkpe (mm) | E_mpjae (rad) | E_vel (m/s) | mean episode (s) |",
-             "|---|---|---|---|---|---|---|---|"]  # fmt: skip
-    names = {"robot": "π^r (robot)", "human": "π^h (human)", "ee": "π^e (end-effector)"}
+    """The paper's metrics per split and modality, beside the world-frame pelvis drift and travel ratio
+    (the paper's metrics are root-relative: a robot that marches in place can score well on them)."""
+    lines = ["| split | modality " + _HEADER, "|---|---|" + "---|" * 8]
     for split, per in results["splits"].items():
         for mod in layout.MODALITIES:
             if mod in per:
-                r = per[mod]
-                lines.append(f"| {split} ({per['clips']} clips) | {names[mod]} | {r['episodes']} | {r['success_pct']:.1f} | "
-                             f"{r['mpkpe_mm']:.1f} | {r['mpjae_rad']:.3f} | {r['vel_mps']:.3f} | {r['episode_s']:.2f} |")  # fmt: skip
+                lines.append(f"| {split} ({per['clips']} clips) | {MODALITY_NAMES[mod]} | {_row(per[mod])}")
+    return "\n".join(lines) + "\n"
+
+
+def category_table(results: dict) -> str:
+    """The same metrics per motion category (:data:`CATEGORIES`), split and modality, with the
+    failures' first reasons: where a policy that walks still falls."""
+    lines = ["\n### per category\n", "| split | category | modality " + _HEADER + " failures: first reason |",
+             "|---|---|---|" + "---|" * 9]  # fmt: skip
+    for split, per in results["splits"].items():
+        cats = per.get("per_category", {})
+        names = list(dict.fromkeys(c for m in cats.values() for c in m))
+        for c in sorted(names):
+            for mod in layout.MODALITIES:
+                r = cats.get(mod, {}).get(c)
+                if r:
+                    why = ", ".join(f"{k} {v}" for k, v in r.get("failures", {}).items())
+                    lines.append(f"| {split} | {c} | {MODALITY_NAMES[mod]} | {_row(r)} {why} |")
     return "\n".join(lines) + "\n"
 
 
@@ -278,10 +339,12 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(res)
     starts = f"{a.num_envs} starts per row, {a.starts} (seed {a.seed}), success: {a.success}"
-    (out / "eval.md").write_text(f"# m3imic-eval of {a.policy}\n\n{starts}\n\n{table}{per_clip_table(res)}")
+    cats = category_table(res)
+    (out / "eval.md").write_text(f"# m3imic-eval of {a.policy}\n\n{starts}\n\n{table}{cats}{per_clip_table(res)}")
     (out / "eval.json").write_text(json.dumps(res, indent=1))
     plot(res, out / "error.png")
     print(table)
+    print(cats)
     print(per_clip_table(res))
     print(f"m3imic-eval: wrote {out}/eval.md, eval.json, error.png")
     return 0

@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 
+import numpy as np
 import pytest
 import torch
 
@@ -41,6 +43,10 @@ def test_eval_writes_overall_and_per_clip_results(tiny, tmp_path):
     md = (out / "eval.md").read_text()
     assert "6 starts per row, even (seed 1), success: strict" in md
     assert "### train: per clip" in md and "| tiny_0 | 6 |" in md and "success ee (%)" in md
+    assert "### per category" in md and "| train | other | π^e (end-effector) | 6 |" in md
+    # the walk moves the reference's pelvis: the robot's travel is measured against it, in the world frame
+    walk = res["splits"]["train"]["robot"]
+    assert walk["drift_m"] >= 0.0 and 0.0 < walk["travel_ratio"] < 2.0
     assert (out / "error.png").stat().st_size > 0
 
 
@@ -52,12 +58,15 @@ def test_per_clip_splits_episodes_by_their_clip():
                                 speed_mps=np.array([0.3, 0.1, 0.0, 0.5]), ref_speed_mps=np.array([0.4, 0.4, 0.1, 0.6]),
                                 length_s=np.ones(4),
                                 error_curve_mm=np.zeros(3), clip=np.array([1, 1, 0, 2]),
-                                failure=np.array([-1, 4, -1, -1]))  # fmt: skip
+                                failure=np.array([-1, 4, -1, -1]), drift_m=np.array([0.1, 0.3, 0.0, 2.0]),
+                                travel=np.array([1.0, 0.5, np.nan, np.nan]))  # fmt: skip
     per = m.per_clip(["a", "b", "c", "never_started"])
     assert list(per) == ["a", "b", "c"]
     assert per["b"].pop("failures") == {"orientation_45": 1}
     assert per["b"] == pytest.approx({"episodes": 2, "success_pct": 50.0, "mpkpe_mm": 20.0, "mpjae_rad": 0.0,
-                                      "vel_mps": 0.3, "speed_mps": 0.2, "ref_speed_mps": 0.4, "episode_s": 1.0})
+                                      "vel_mps": 0.3, "speed_mps": 0.2, "ref_speed_mps": 0.4, "episode_s": 1.0,
+                                      "drift_m": 0.2, "travel_ratio": 0.75})
+    assert np.isnan(per["a"]["travel_ratio"])  # its reference does not travel: no ratio
     assert m.summary()["episodes"] == 4 and m.summary()["success_pct"] == 75.0
     assert per["a"]["success_pct"] == 100.0 and per["c"]["mpkpe_mm"] == 40.0
     assert per["a"]["failures"] == {} and m.summary()["failures"] == {"orientation_45": 1}
@@ -151,3 +160,51 @@ def test_even_starts_put_episodes_on_every_clip_in_proportion(tiny):
             env.reset_at_segments(seg + lib.num_segments)
     finally:
         env.close()
+
+
+def test_categories_come_from_the_clip_ids():
+    assert evaluate.category_of("amp_WalkandRun_walk1") == "locomotion (registry)"
+    assert evaluate.category_of("g1moves_dance_d01") == "dance (G1-moves)"
+    assert evaluate.category_of("g1moves_karate_k3") == "karate (G1-moves)"
+    assert evaluate.category_of("bandai_walk_normal_001") == "human capture (Bandai BVH)"
+    assert evaluate.category_of("my_own_clip") == "other"
+
+
+class _StandStillEnv:
+    """Two environments whose robots stand at the origin while the reference pelvis walks at 1 m/s
+    along x (env 0) or stands too (env 1); the episode times out after 100 steps."""
+
+    num_envs, dt, max_episode_length = 2, 0.02, 100
+
+    def __init__(self):
+        from m3imic_train import terms
+
+        self.clip, self.k, self._terms = torch.zeros(2, dtype=torch.long), 0, terms
+        self.last_failures, self.last_orientation_violation = {}, torch.zeros(2, dtype=torch.bool)
+
+    def get_observations(self):
+        return {"ref_robot": torch.zeros(2, 290), "proprio": torch.zeros(2, 96)}
+
+    def step(self, action):
+        self.k += 1
+        pos = torch.zeros(2, 14, 3)
+        ref = pos.clone()
+        ref[0, :, 0] = self.k * self.dt  # 1 m/s
+        quat = torch.tensor([1.0, 0, 0, 0]).expand(2, 14, 4)
+        z3, q = torch.zeros(2, 14, 3), torch.zeros(2, 29)
+        self.last_tracking_state = self._terms.TrackingState(pos, quat, z3, z3, q, q, ref, quat, z3, z3, q, q, q,
+                                                             torch.zeros(2, 12, 3)).reanchor()  # fmt: skip
+        done = torch.full((2,), self.k >= self.max_episode_length)
+        return self.get_observations(), torch.zeros(2), done, {"time_outs": done}
+
+    def _mpkpe(self, s):
+        return torch.zeros(2)
+
+
+def test_drift_and_travel_see_a_robot_left_behind():
+    """The paper's metrics are root-relative (a re-anchored reference): a robot that stays where it is
+    while its reference walks 2 m scores perfectly on them; drift and travel do not."""
+    m = evaluate.run_episodes(_StandStillEnv(), lambda ref, proprio, mod: torch.zeros(2, 29), "robot")
+    assert m.success.all() and (m.mpkpe_mm == 0).all()
+    np.testing.assert_allclose(m.drift_m, [2.0, 0.0], atol=1e-5)  # 100 steps of 0.02 m
+    assert m.travel[0] == pytest.approx(0.0) and np.isnan(m.travel[1])  # env 1's reference does not travel
