@@ -19,6 +19,20 @@ def test_params_yaml_lists_every_node_parameter_with_its_default():
         assert params[name] == default and type(params[name]) is type(default), name
 
 
+def test_readme_table_lists_every_parameter_with_its_default():
+    pytest.importorskip("m3imic_msgs.msg", reason="m3imic_msgs not built/sourced")
+    import re
+
+    from m3imic_controller.node import PARAMETERS
+
+    text = (PKG / "README.md").read_text()
+    rows = dict(re.findall(r"^\| `([a-z0-9_]+)` \| `([^`]*)` \|", text, flags=re.M))
+    assert set(rows) == set(PARAMETERS)
+    for name, (default, _) in PARAMETERS.items():
+        shown = repr(default) if isinstance(default, str) else str(default).lower() if isinstance(default, bool) else str(default)
+        assert rows[name] == shown, name
+
+
 def test_only_modality_can_change_at_run_time():
     """The node applies a parameter change only for ``modality``; the rest are read once at start-up and
     declared read-only, so that ``ros2 param set`` is refused instead of accepted and ignored."""
