@@ -66,6 +66,9 @@ from m3imic_controller.state_inputs import InputRejected, JointStateMapper, Robo
 from m3imic_controller.state_machine import Config as SMConfig
 from m3imic_controller.state_machine import Inputs, State, StateMachine
 
+#: a tick later than this many control periods after the previous one means the node was not running
+STARVED_TICK_FACTOR = 2.0
+
 
 @dataclass
 class ControllerConfig:
@@ -167,6 +170,9 @@ class PolicyController:
         self.drop_reasons: Counter[str] = Counter()
         self.last_problem = ""
         self.last_command: JointCommand | None = None
+        self._last_tick: float | None = None  # node time of the previous tick
+        self._graced = False  # the previous tick was a late one that repeated its command (see tick)
+        self.stale_grace_ticks = 0
 
     # ---------------------------------------------------------------- inputs
     def _invalid(self, what: str) -> None:
@@ -470,6 +476,17 @@ class PolicyController:
         t0 = time.perf_counter()
         st = self.robot_state()
         state_ok = self._state_fresh(st, now)
+        late = self._last_tick is not None and now - self._last_tick > STARVED_TICK_FACTOR * self.runner.control_dt
+        self._last_tick = now
+        if not state_ok and st is not None and late and self.last_command is not None and not self._graced:
+            # This tick comes late: the node itself was not running (a loaded machine), so state messages
+            # may be waiting unprocessed behind it. Repeat the last command once and judge on the next
+            # tick, after the executor has run them: measured, a 358 ms stall of the node otherwise
+            # tripped a latched "robot state lost" with the robot's state stream intact.
+            self._graced = True
+            self.stale_grace_ticks += 1
+            return TickResult(self.last_command, self.sm.state, time.perf_counter() - t0)
+        self._graced = False
         ref = self.fresh_reference(self.modality, now)
         # The state machine takes one transition per step; a state that lasts no time (a RAMP of 0 s,
         # STANDBY with an enabled, fresh, close reference) is left on the same tick, so that e.g. a robot

@@ -85,6 +85,7 @@ class PolicyRunner:
         self.default = _frozen(r["default_joint_pos"])
         self.scale = _frozen(r["action_scale"])
         self.clip = float(r["action_clip"])
+        self.control_dt = float(r["control_dt"])  # s, the rate the policy was trained at
         self.kp = _frozen(r["kp"])
         self.kd = _frozen(r["kd"])
         lim = np.asarray(r["soft_joint_limits"], dtype=np.float64)

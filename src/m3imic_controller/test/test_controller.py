@@ -474,3 +474,30 @@ def test_inactive_modalities_are_parsed_only_when_a_switch_needs_them(runner, mo
     loop.step(20)
     assert ctl.modality == "human" and ctl.sm.state is State.TRACKING
     assert all(np.isfinite(p).all() for p in loop.positions())
+
+
+def test_a_late_tick_waits_one_tick_for_state_that_may_be_queued_behind_it(runner):
+    """A node starved for longer than state_timeout sees its robot state as stale even when the stream
+    is intact (the messages wait in the queue): the late tick repeats its command once, and only a
+    state still stale on the next tick trips DAMPING."""
+    ctl = make(runner, state_timeout=0.25)
+    loop = Loop(ctl).step(60)
+    assert ctl.sm.state is State.STANDBY
+    last = ctl.last_command
+    t = loop.t + 0.36  # the node did not run for 360 ms
+    res = ctl.tick(t)
+    assert res.command is last and ctl.sm.state is State.STANDBY and ctl.stale_grace_ticks == 1
+    ctl.on_joint_state(NAMES, robot.DEFAULT_JOINT_POS, np.zeros(29), t)  # the queued messages, now processed
+    ctl.on_imu((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), t)
+    assert ctl.tick(t + DT).state is State.STANDBY
+    # a stream that is really gone: one grace tick, then DAMPING
+    t += 0.5
+    ctl.tick(t)
+    assert ctl.sm.state is State.STANDBY
+    assert ctl.tick(t + DT).state is State.DAMPING and "robot state lost" in ctl.sm.reason
+    # ticks on time with a stale state trip at once
+    ctl2 = make(runner, state_timeout=0.25)
+    loop2 = Loop(ctl2).step(60)
+    for k in range(16):
+        ctl2.tick(loop2.t + k * DT)
+    assert ctl2.sm.state is State.DAMPING and ctl2.stale_grace_ticks == 0

@@ -1,0 +1,202 @@
+"""Soak of the running stack: a reference stream, floods of malformed input and policy restarts.
+
+    python bench/soak.py --minutes 30 --out docs/reliability.md      # the documented run
+    python bench/soak.py --minutes 2 --out /tmp/soak.md               # a quick look
+
+Starts ``sim_node`` (real time, pelvis on the gantry: this is about the graph, not balance),
+``joint_replay_node`` (the registry walk, looped) and ``policy_node`` (auto-enabled, with an
+E-stop latch file) on a ROS domain of its own, then repeats a one-minute cycle:
+
+* 0-20 s steady tracking;
+* 20-30 s a flood: malformed references on all three topics (NaN joints, unknown names, short
+  frames, stamps in the future) at ``--flood-rate`` msg/s in total, and malformed
+  ``/joint_states`` between the sim's valid ones;
+* 40 s ``kill -9`` of the policy node, restarted 2 s later (it must come back to TRACKING).
+
+Every ``/joint_command`` is checked (finite; with kp > 0 targets within the soft limits) and
+every entry into DAMPING is recorded with its reason. A trip outside the 10 s after a restart is
+*spurious*: nothing that was injected explains it. Writes a markdown report with the figures.
+Run it beside whatever load it should survive (the team runs it beside a training run).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+CYCLE_S = 60.0
+FLOOD = (20.0, 30.0)
+KILL_AT, RESTART_AFTER = 40.0, 2.0
+RESTART_GRACE_S = 10.0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--minutes", type=float, default=30.0)
+    ap.add_argument("--flood-rate", type=float, default=1000.0, help="malformed references per second, all topics")
+    ap.add_argument("--out", type=Path, default=Path("docs/reliability.md"))
+    ap.add_argument("--logs", type=Path, default=None, help="node logs (default: a temporary folder)")
+    a = ap.parse_args(argv)
+
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from m3imic_bringup.ros_domain import DomainLease, isolated_env
+    from m3imic_bringup.stack import NodeProcess
+    from m3imic_controller import testing
+    from m3imic_core import motion, robot
+    from m3imic_msgs.msg import EndEffectorReference, HumanPoseReference, JointCommand, PolicyStatus, RobotReference
+
+    logs = a.logs or Path(tempfile.mkdtemp(prefix="m3imic_soak_"))
+    latch = logs / "estop.json"
+    lease = DomainLease()
+    env = isolated_env(lease.domain_id)
+    os.environ.update(env)  # this process joins the same domain
+    lo, hi = robot.SOFT_JOINT_LIMITS[:, 0], robot.SOFT_JOINT_LIMITS[:, 1]
+    policy_params = {"modality": "robot", "auto_enable": True, "ramp_duration": 1.0, "estop_latch_file": str(latch)}
+    nodes = {
+        "sim_node": NodeProcess("m3imic_sim", "sim_node", parameters={"clock_mode": "realtime", "hold_base": True},
+                                log_dir=logs, env=env),  # fmt: skip
+        "joint_replay_node": NodeProcess("m3imic_reference", "joint_replay_node", log_dir=logs, env=env, parameters={
+            "clip": str(motion.default_clip_path()), "mode": "loop", "align_source": "odom"}),  # fmt: skip
+    }
+    starts = [time.monotonic()]
+
+    def start_policy():
+        nodes["policy_node"] = NodeProcess("m3imic_controller", "policy_node", parameters=policy_params,
+                                           log_dir=logs / f"policy_{len(starts)}", env=env)  # fmt: skip
+
+    start_policy()
+    rclpy.init()
+    node = rclpy.create_node("soak")
+    stats = Counter()
+    trips: list[tuple[float, str, bool]] = []
+    last_state = {"state": ""}
+
+    def on_command(msg: JointCommand) -> None:
+        stats["commands"] += 1
+        arrays = [np.asarray(getattr(msg, f)) for f in ("position", "velocity", "effort", "kp", "kd")]
+        ok = all(x.shape == (29,) and np.isfinite(x).all() for x in arrays)
+        if ok and arrays[3].any():
+            order = [list(msg.joint_names).index(n) for n in robot.JOINT_NAMES]
+            q = arrays[0][order]
+            ok = bool(((q >= lo - 1e-9) & (q <= hi + 1e-9)).all())
+        stats["violations"] += 0 if ok else 1
+
+    def on_status(msg: PolicyStatus) -> None:
+        if msg.state == "DAMPING" and last_state["state"] != "DAMPING":
+            t = time.monotonic()
+            spurious = t - starts[-1] > RESTART_GRACE_S
+            trips.append((t - starts[0], msg.message, spurious))
+        last_state["state"] = msg.state
+        stats[f"status_{msg.state}"] += 1
+
+    node.create_subscription(JointCommand, "/joint_command", on_command, 100)
+    node.create_subscription(PolicyStatus, "/policy/status", on_status, 50)
+    pubs = {"robot": node.create_publisher(RobotReference, "/reference/robot", 10),
+            "human": node.create_publisher(HumanPoseReference, "/reference/human", 10),
+            "ee": node.create_publisher(EndEffectorReference, "/reference/ee", 10)}  # fmt: skip
+    js_pub = node.create_publisher(JointState, "/joint_states", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    ee_pos, ee_quat = testing.default_ee_pose()
+    rng = np.random.default_rng(0)
+
+    def malformed(now: float):
+        kind = int(rng.integers(0, 6))
+        if kind == 0:
+            m = testing.robot_reference_msg(now, np.full((10, 29), np.nan))
+            return "robot", m
+        if kind == 1:
+            return "robot", testing.robot_reference_msg(now, np.tile(robot.DEFAULT_JOINT_POS, (10, 1)),
+                                                        joint_names=["nope"] * 29)  # fmt: skip
+        if kind == 2:
+            return "robot", testing.robot_reference_msg(now + 30.0, np.tile(robot.DEFAULT_JOINT_POS, (10, 1)))
+        if kind == 3:
+            m = testing.human_reference_msg(now, np.zeros((10, 21, 3)))
+            m.frames[3].body_pose[0].x = math.inf
+            return "human", m
+        if kind == 4:
+            return "ee", testing.ee_reference_msg(now, np.tile(ee_pos, (10, 1, 1))[:, :4], np.tile(ee_quat, (10, 1, 1))[:, :4],
+                                                  link_names=robot.END_EFFECTOR_BODIES[:4])  # fmt: skip
+        return "ee", testing.ee_reference_msg(now, np.full((10, 5, 3), 1e30), np.tile(ee_quat, (10, 1, 1)))
+
+    t0 = starts[0]
+    end = t0 + 60.0 * a.minutes
+    killed_at = None
+    flood_start, sent = None, 0
+    try:
+        while time.monotonic() < end:
+            now = time.monotonic()
+            phase = (now - t0) % CYCLE_S
+            rclpy.spin_once(node, timeout_sec=0.0005)
+            if FLOOD[0] <= phase < FLOOD[1]:
+                if flood_start is None:
+                    flood_start, sent = now, 0
+                for _ in range(min(int((now - flood_start) * a.flood_rate) - sent, 200)):  # as many as are due
+                    m, msg = malformed(time.time())
+                    pubs[m].publish(msg)
+                    stats[f"malformed_{m}"] += 1
+                    sent += 1
+                    if sent % 20 == 0:  # malformed joint states among the sim's valid ones
+                        js_pub.publish(JointState(name=list(robot.JOINT_NAMES), position=[math.nan] * 29,
+                                                  velocity=[0.0] * 29))  # fmt: skip
+                        stats["malformed_joint_states"] += 1
+            else:
+                flood_start = None
+            if killed_at is None and KILL_AT <= phase < KILL_AT + 1.0 and nodes["policy_node"].alive():
+                nodes["policy_node"].proc.kill()
+                nodes["policy_node"].proc.wait(10)
+                killed_at = now
+                stats["policy_kills"] += 1
+            if killed_at is not None and now - killed_at >= RESTART_AFTER:
+                starts.append(time.monotonic())
+                start_policy()
+                killed_at = None
+            for name in ("sim_node", "joint_replay_node"):
+                if not nodes[name].alive():
+                    raise RuntimeError(f"{name} exited: see {nodes[name].log_path}")
+    finally:
+        for p in nodes.values():
+            p.stop()
+        node.destroy_node()
+        rclpy.try_shutdown()
+        lease.release()
+
+    minutes = (time.monotonic() - t0) / 60.0
+    spurious = [t for t in trips if t[2]]
+    tried = {k.removeprefix("malformed_"): v for k, v in stats.items() if k.startswith("malformed_")}
+    report = "\n".join([
+        "# Reliability: soak of the running stack",
+        "",
+        f"`python bench/soak.py --minutes {a.minutes:g} --flood-rate {a.flood_rate:g}` (real time, pelvis on the "
+        "gantry, one-minute cycles: steady, a flood of malformed input, a `kill -9` and restart of the policy node).",
+        "",
+        "| figure | value |",
+        "|---|---|",
+        f"| duration | {minutes:.1f} min |",
+        *(f"| malformed messages tried, {k} | {v} |" for k, v in sorted(tried.items())),
+        f"| faults injected: policy node kill -9 + restart | {stats['policy_kills']} |",
+        f"| joint commands checked | {stats['commands']} |",
+        f"| commands non-finite or outside the soft limits with kp > 0 | {stats['violations']} |",
+        f"| DAMPING entries (all) | {len(trips)} |",
+        f"| spurious trips (DAMPING later than {RESTART_GRACE_S:g} s after a start) | {len(spurious)} |",
+        "",
+        *(["Trips:", "", *(f"- {t:.1f} s: {why}{' (spurious)' if sp else ''}" for t, why, sp in trips), ""] if trips else []),
+    ])
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(report)
+    print(report)
+    print(f"logs: {logs}")
+    return 0 if stats["violations"] == 0 and not spurious else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
