@@ -58,7 +58,7 @@ def honest_verdict(s: dict, prov: dict) -> str:
     if early:
         lines.append(f"NOTE: the policy's checkpoint is at iteration {it} of its run, an EARLY snapshot unless that "
                      "run was warm-started (m3imic-train --init-from counts from 0 again; the shipped default's "
-                     "lineage, ~85 M env steps over several runs, is in docs/training.md); the paper's policies train "
+                     "lineage, ~85 M env steps over several runs, is in docs/training_log.md); the paper's policies train "
                      "for tens of thousands of iterations on GPUs. Do not read these numbers as the method's.")  # fmt: skip
     if s["hold_base"]:
         lines.append("The pelvis was held by the sim's gantry (--hold-base): the robot cannot fall, so 'success' "

@@ -15,7 +15,7 @@ starts, two seeds of one policy were 5 points apart). Per episode:
   strict``, the default); ``--success paper`` applies the paper's criterion
   alone: the training terminations are off and an episode ends at its first
   45 deg violation (the session-8 policy: 89.6 % strict, 91.8 % paper, the
-  difference being feet kept lower than a jog's; docs/training.md,
+  difference being feet kept lower than a jog's; docs/training_log.md,
   session 10);
 * E_mpkpe — root-relative mean per-keypoint position error of the 14 tracked
   bodies (mm), averaged over the episode's steps;

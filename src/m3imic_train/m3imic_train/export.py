@@ -74,7 +74,7 @@ def averaged_actor_state(actors: list[tuple[Path, dict[str, torch.Tensor]]],
 
     Weighted, it also interpolates between a run and its continuation: ``loco_v7`` is ``loco_v6``
     resumed with one more termination, and a tenth of ``loco_v6`` in the mix kept most of
-    ``loco_v7``'s E_vel and won back most of ``loco_v6``'s success (docs/training.md, "Even starts,
+    ``loco_v7``'s E_vel and won back most of ``loco_v6``'s success (docs/training_log.md, "Even starts,
     1024 episodes, and interpolating two runs")."""
     w = torch.ones(len(actors)) if weights is None else torch.as_tensor(weights, dtype=torch.float64)
     if w.shape != (len(actors),) or not torch.isfinite(w).all() or (w < 0).any() or w.sum() <= 0:
@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="also write the float16 weights for `m3imic-train --init-from` here")  # fmt: skip
     ap.add_argument("--average-with", nargs="+", default=[], metavar="CKPT",
                     help="export the average of these checkpoints' actor weights and CHECKPOINT's (checkpoints "
-                         "of the same run a few iterations apart; see docs/training.md)")
+                         "of the same run a few iterations apart; see docs/training_log.md)")
     ap.add_argument("--weights", nargs="+", type=float, metavar="W",
                     help="with --average-with: one weight per checkpoint, CHECKPOINT's first (normalised; "
                          "default: uniform)")  # fmt: skip

@@ -67,7 +67,7 @@ def anchor_position(s: TrackingState, sigma: float) -> torch.Tensor:
     """Global anchor (pelvis) position, world frame, not re-anchored: the one term that sees a robot
     falling behind (or drifting off) the reference — body positions are re-anchored to the robot's
     xy, and the velocity terms (σ 1.0) barely mind 0.3 m/s. Off by default (not in the method's
-    table; the BeyondMimic lineage has it at weight 0.5, σ 0.3, docs/training.md "E_vel")."""
+    table; the BeyondMimic lineage has it at weight 0.5, σ 0.3, docs/training_log.md "E_vel")."""
     err = (s.ref_body_pos[:, ANCHOR] - s.body_pos[:, ANCHOR]).square().sum(-1)
     return _exp(err, sigma)
 
@@ -83,7 +83,7 @@ def end_effector_height(s: TrackingState, sigma: float) -> torch.Tensor:
     is there: in ``body_position`` (σ 0.3, error averaged over 14 bodies) a foot 0.25 m too low costs
     5 % of the term, and the loco policies keep their feet 0.03-0.15 m up where a jog lifts them to
     0.3-0.4 m: that termination, not a fall, is the first reason in 87 % of the session-8 policy's
-    failed episodes (docs/training.md, session 10)."""
+    failed episodes (docs/training_log.md, session 10)."""
     return _exp(end_effector_height_error(s).square().mean(-1), sigma)
 
 
@@ -179,7 +179,7 @@ class TerminationConfig:
     #: horizontal distance (m) of the robot's pelvis from the reference's, world frame; 0 = off.
     #: Not in the method's list: a robot that shuffles in place while the reference walks away
     #: loses nothing else (body targets are re-anchored to its own xy). ASAP's HumanoidVerse has
-    #: the same kind of test ("motion far"); docs/training.md "The drift termination".
+    #: the same kind of test ("motion far"); docs/training_log.md "The drift termination".
     anchor_drift: float = 0.0
 
 

@@ -129,7 +129,7 @@ def parse_config(argv: list[str] | None) -> tuple[TrainConfig, argparse.Namespac
                          "(e.g. the shipped default.safetensors), the rest from the warm start")  # fmt: skip
     ap.add_argument("--action-std", type=float, metavar="STD",
                     help="with --init-from: start with this action noise std (rad, every joint) instead of the "
-                         "warm start's (lowering it 0.42 -> 0.2 made loco_v6; docs/training.md)")  # fmt: skip
+                         "warm start's (lowering it 0.42 -> 0.2 made loco_v6; docs/training_log.md)")  # fmt: skip
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override any config entry, e.g. --set env.randomize=false")  # fmt: skip
     a = ap.parse_args(argv)
