@@ -115,9 +115,9 @@ PARAMETERS = {
     "diagnostics_rate": (1.0, _float("/diagnostics rate [Hz]", 0.1, 10.0)),
     "stats_window": (500, _int("ticks over which status statistics are computed", 10, 100000)),
     "inference_backend": ("numpy", ParameterDescriptor(
-        description="run the network in NumPy (m3imic_core.numpy_policy; checked against the torch network "
-                    "at load, about half the time per tick; falls back to torch, with a warning, if the two "
-                    "differ) or 'torch' (m3imic_core.torch_policy always)", read_only=True)),
+        description="run the network in NumPy (m3imic_core.numpy_policy), 'onnx' (onnxruntime on the graphs "
+                    "m3imic_core.onnx_policy writes) or 'torch' (m3imic_core.torch_policy); numpy and onnx are "
+                    "checked against torch at load and fall back to it, with a warning, if they differ", read_only=True)),
     "torch_threads": (1, _int("threads of the network: torch intra-op and NumPy's BLAS (1: steadiest latency at batch 1)", 1, 64)),
     "realtime_priority": (0, ParameterDescriptor(
         description="SCHED_FIFO priority of the executor thread (1-99; 0 = normal scheduling), as deployed "
@@ -231,8 +231,8 @@ class PolicyNode(Node):
             raise ValueError(f"parameter inference_backend={p['inference_backend']!r}: one of {', '.join(BACKENDS)}")
         self.runner = PolicyRunner.load(path, num_threads=p["torch_threads"], backend=p["inference_backend"],
                                         sha256=p["policy_sha256"])  # fmt: skip
-        if p["inference_backend"] == "numpy" and self.runner.backend != "numpy":
-            self.get_logger().warning(f"inference_backend numpy: {self.runner.backend_note}")
+        if self.runner.backend != p["inference_backend"]:
+            self.get_logger().warning(f"inference_backend {p['inference_backend']}: {self.runner.backend_note}")
         cfg = ControllerConfig(
             ramp_duration=p["ramp_duration"],
             blend_duration=p["blend_duration"],

@@ -20,6 +20,7 @@ and every command is checked with :func:`m3imic_core.pd.validate_command`.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -28,10 +29,13 @@ from threadpoolctl import threadpool_limits
 from m3imic_core import artifact, layout, robot
 from m3imic_core.numpy_policy import LayoutError, NumpyPolicy
 from m3imic_core.torch_policy import TorchPolicy
+
+if TYPE_CHECKING:
+    from m3imic_core.onnx_policy import OnnxPolicy
 from m3imic_core.pd import MAX_KD, MAX_KP, JointCommand, validate_command
 
 MODALITY_INDEX = {m: i for i, m in enumerate(layout.MODALITIES)}
-BACKENDS = ("numpy", "torch")
+BACKENDS = ("numpy", "torch", "onnx")
 #: the NumPy twin must give the torch network's actions within this (float32 rounding: measured < 1e-6)
 TWIN_TOLERANCE = 1e-4
 
@@ -73,7 +77,7 @@ class PolicyRunner:
         #: the torch network (always built: the reference the NumPy twin is checked against)
         self.net = net
         # the network runs in torch unless load() has checked a NumPy twin and set it here
-        self.twin: NumpyPolicy | None = None
+        self.twin: NumpyPolicy | OnnxPolicy | None = None  # numpy or onnxruntime, checked against torch
         self.backend = "torch"
         self.backend_note = ""
         self.metadata = metadata
@@ -100,8 +104,9 @@ class PolicyRunner:
              sha256: str = "") -> "PolicyRunner":  # fmt: skip
         """Load and validate ``path`` (raises ``ArtifactError`` saying what is wrong).
 
-        ``sha256`` (hex, optional) pins the file's hash. ``backend`` "numpy" runs the network in the
-        NumPy twin when it gives the torch network's numbers (:meth:`check_twin`), "torch" in torch.
+        ``sha256`` (hex, optional) pins the file's hash. ``backend`` "numpy" (or "onnx") runs the network
+        in the NumPy (onnxruntime) twin when it gives the torch network's numbers (:meth:`check_twin`),
+        "torch" in torch.
         """
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r}: one of {', '.join(BACKENDS)}")
@@ -121,13 +126,18 @@ class PolicyRunner:
         runner = cls(net, meta, str(path), use_act=use_act)
         runner.check_io()
         note = "backend torch requested"
-        if backend == "numpy":
-            twin = NumpyPolicy.from_weights(weights, eps)
+        if backend != "torch":
+            if backend == "numpy":
+                twin = NumpyPolicy.from_weights(weights, eps)
+            else:
+                from m3imic_core.onnx_policy import OnnxPolicy  # onnxruntime only where it is asked for
+
+                twin = OnnxPolicy.from_weights(weights, eps, meta)
             diff = runner.check_twin(twin)
             if diff > TWIN_TOLERANCE:
-                note = f"the NumPy twin differs from torch by {diff:.2g} (> {TWIN_TOLERANCE}); running torch"
+                note = f"the {backend} twin differs from torch by {diff:.2g} (> {TWIN_TOLERANCE}); running torch"
             else:
-                runner.twin, runner.backend, note = twin, "numpy", ""
+                runner.twin, runner.backend, note = twin, backend, ""
         runner.backend_note = note
         return runner
 

@@ -113,7 +113,7 @@ def test_encode_then_act_equals_forward_for_every_modality(artifact_path, switch
     gen = torch.Generator().manual_seed(3)
     for path in (artifact_path, switch_artifact_path):
         assert artifact.read_metadata(path)["interface"]["methods"] == ["forward", "encode", "act"]
-        for backend in ("numpy", "torch"):
+        for backend in ("numpy", "torch", "onnx"):
             r = PolicyRunner.load(path, backend=backend)
             assert r.use_act and r.backend == backend
             for m in layout.MODALITIES:
@@ -211,8 +211,8 @@ def test_shipped_policy_runs_in_the_numpy_twin_with_torchs_commands():
 
 
 def test_twin_falls_back_to_torch_when_its_numbers_differ(artifact_path, monkeypatch):
-    with pytest.raises(ValueError, match="backend 'onnx': one of numpy, torch"):
-        PolicyRunner.load(artifact_path, backend="onnx")
+    with pytest.raises(ValueError, match="backend 'tflite': one of numpy, torch, onnx"):
+        PolicyRunner.load(artifact_path, backend="tflite")
     real = policy_runner.NumpyPolicy.from_weights
 
     def off_by_a_bit(weights, eps):  # a twin whose arithmetic is not the network's (e.g. another activation)

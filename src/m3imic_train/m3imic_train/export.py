@@ -237,6 +237,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("checkpoint", nargs="?",
                     help="model_<it>.pt from m3imic-train, or a run folder (newest checkpoint)")  # fmt: skip
     ap.add_argument("-o", "--out", default="policy.safetensors", help="artifact path (default: policy.safetensors)")
+    ap.add_argument("--onnx", metavar="PREFIX",
+                    help="also write the encoders and the actor as ONNX (PREFIX.encoder_<m>.onnx, PREFIX.actor.onnx), "
+                         "with the artifact's metadata")  # fmt: skip
     ap.add_argument("--from-torchscript", metavar="OLD_PT",
                     help="convert a format-1 (TorchScript) artifact instead; it runs the file's code: trusted files only")
     ap.add_argument("--warm-start", metavar="PATH",
@@ -274,6 +277,12 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as e:
         print(f"m3imic-export: {e}", file=sys.stderr)
         return 2
+    if a.onnx:
+        from m3imic_core.onnx_policy import write_onnx
+
+        weights, meta = artifact.load_weights(a.out)
+        paths = write_onnx(a.onnx, weights, meta["network"]["normalizer_eps"], meta)
+        print(f"m3imic-export: wrote {', '.join(str(p) for p in paths.values())}")
     avg = f", averaged with {len(a.average_with)} more" if a.average_with else ""
     print(f"m3imic-export: wrote {a.out} from {ckpt} (iteration {meta['provenance']['iteration']}{avg})")
     if a.warm_start:

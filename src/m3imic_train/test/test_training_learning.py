@@ -110,7 +110,15 @@ def test_short_run_resume_and_export(tmp_path):
     env.close()
 
     # --average-with: the artifact is the mean of the checkpoints' actor weights; other networks are refused
-    assert export.main([str(ck2), "--average-with", str(ck), "-o", str(tmp_path / "avg.safetensors")]) == 0
+    assert export.main([str(ck2), "--average-with", str(ck), "-o", str(tmp_path / "avg.safetensors"),
+                        "--onnx", str(tmp_path / "avg")]) == 0  # fmt: skip
+    from m3imic_core.onnx_policy import OnnxPolicy
+
+    onnx_net, onnx_meta = OnnxPolicy.load(tmp_path / "avg")
+    torch_net, avg_meta0 = artifact.load_artifact(tmp_path / "avg.safetensors")
+    assert onnx_meta == avg_meta0
+    w, p = torch.randn(1, layout.WINDOW_DIMS["human"]), torch.randn(1, layout.PROPRIOCEPTION_DIM)
+    np.testing.assert_allclose(onnx_net.forward(w.numpy(), p.numpy(), 1), torch_net(w, p, 1).detach().numpy(), atol=1e-5)
     _, avg_meta = artifact.load_artifact(tmp_path / "avg.safetensors")
     assert avg_meta["provenance"]["averaged_with"] == [f"{ck.parent.name}/{ck.name}"]
     assert avg_meta["provenance"]["iteration"] == 2 and "average_weights" not in avg_meta["provenance"]
