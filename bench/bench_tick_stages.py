@@ -2,7 +2,7 @@
 """Where a policy tick's time goes: the ROS-free controller tick, stage by stage, at the node's 50 Hz.
 
     source scripts/env.sh
-    python bench/bench_tick_stages.py                 # 20 s per variant, both network backends
+    python bench/bench_tick_stages.py                 # 20 s per variant, every network backend
     python bench/bench_tick_stages.py --seconds 60 --lead 0.002 --backends numpy
 
 Drives ``m3imic_controller.controller.PolicyController`` (what policy_node runs in its tick, minus
@@ -17,7 +17,7 @@ tick only. Variants, side by side in one run:
 
 The gap between ``plain`` and ``tight`` is what the caches and the sleeping core cost; ``prewarm``
 shows how much of it a warm-up recovers. Each variant runs with the network in NumPy
-(``m3imic_core.numpy_policy``, the node's default) and in TorchScript (``inference_backend`` torch).
+(``m3imic_core.numpy_policy``, the node's default), in torch and in onnxruntime (``inference_backend``).
 The policy is the shipped artifact (``--policy`` for another).
 """
 
@@ -99,7 +99,7 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=20.0, help="ticks measured per variant, in s of 50 Hz")
     ap.add_argument("--lead", type=float, default=0.003, help="prewarm lead [s]")
     ap.add_argument("--policy", type=Path, default=artifact.default_artifact_path(), help="artifact (default: the shipped one)")
-    ap.add_argument("--backends", nargs="+", default=["numpy", "torch"], choices=BACKENDS)
+    ap.add_argument("--backends", nargs="+", default=list(BACKENDS), choices=BACKENDS)
     a = ap.parse_args()
     print(f"controller tick stages, ms (p50 / p99), {a.seconds:.0f} s per variant, prewarm lead {a.lead * 1e3:.1f} ms, "
           f"policy {a.policy}")  # fmt: skip
