@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import time
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -152,7 +153,10 @@ class PolicyController:
         self._proprio_memo: tuple[RobotState, ri.ReferenceWindow, np.ndarray, object] | None = None
         self.refs: dict[str, ri.ReferenceWindow] = {}
         self._unparsed: dict[str, tuple[object, float]] = {}  # modality -> (newest message, arrival), not parsed
-        self.stashed_references = 0  # messages of unused modalities kept unparsed (most are never parsed)
+        self.stashed_references = 0  # messages kept unparsed (unused modality, or coalesced under a flood)
+        self.superseded_references = 0  # stashed messages replaced by a newer one before any parse
+        #: turns a stashed payload into a message (the node stashes serialized bytes); identity by default
+        self.decode: Callable[[str, object], object] = lambda modality, msg: msg
         self._latents: dict[str, tuple[ri.ReferenceWindow, object]] = {}  # modality -> (ref, its latent)
         self.zero = np.zeros(robot.NUM_JOINTS)
         self.last_action = self.zero.copy()  # effective action of the last command
@@ -217,15 +221,29 @@ class PolicyController:
         flood (163 at 766 msg/s). Now a switch parses the one newest message it needs."""
         if modality in self._modalities_in_use():
             return False
+        self.stash(modality, msg, now)
+        return True
+
+    def stash(self, modality: str, msg, now: float) -> None:
+        """Keep ``msg`` (a message, or what :attr:`decode` turns into one) as the newest of its
+        modality, unparsed; the first use of the modality parses it. A stashed message that a newer
+        one replaces is never parsed (counted in ``superseded_references``)."""
+        if modality in self._unparsed:
+            self.superseded_references += 1
         self._unparsed[modality] = (msg, now)
         self.stashed_references += 1
-        return True
 
     def _ref(self, modality: str) -> ri.ReferenceWindow | None:
         """The newest reference window of ``modality``, parsing a stashed message first."""
         stashed = self._unparsed.pop(modality, None)
         if stashed is not None:
-            self.store_reference(self.prepare_reference(modality, *stashed))
+            msg, arrival = stashed
+            try:
+                msg = self.decode(modality, msg)
+            except Exception as e:  # noqa: BLE001 - a payload that does not decode is a dropped reference
+                self.store_reference(PreparedReference(modality, None, None, ri.ReferenceRejected("format", f"undecodable ({e})")))
+            else:
+                self.store_reference(self.prepare_reference(modality, msg, arrival))
         return self.refs.get(modality)
 
     def prepare_reference(self, modality: str, msg, now: float) -> PreparedReference:

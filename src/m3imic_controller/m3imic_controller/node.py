@@ -28,6 +28,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
@@ -267,10 +268,17 @@ class PolicyNode(Node):
         # --- I/O
         self.sub_js = self.create_subscription(JointState, "/joint_states", self.on_joint_state, SENSOR_QOS)
         self.sub_imu = self.create_subscription(Imu, "/imu", self.on_imu, SENSOR_QOS)
+        # All three (a switch needs the new modality's reference before it happens), taken as serialized
+        # bytes: a message is deserialized only when it is used (on_reference_raw), so a flood costs a
+        # copy per message, not a deserialization and a parse.
         self.sub_ref = [
-            self.create_subscription(t, f"/reference/{m}", lambda msg, m=m: self.on_reference(m, msg), LATEST_RELIABLE)
+            self.create_subscription(t, f"/reference/{m}", lambda data, m=m: self.on_reference_raw(m, data),
+                                     LATEST_RELIABLE, raw=True)
             for m, t in REFERENCE_TYPES.items()
-        ]  # all three: a switch needs the new modality's reference before it happens
+        ]  # fmt: skip
+        self.ctl.decode = lambda m, data: deserialize_message(data, REFERENCE_TYPES[m])
+        self._last_ref_handled = dict.fromkeys(REFERENCE_TYPES, -1.0)  # monotonic s of the last parsed message
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)  # lockstep: every message is handled
         self.sub_estop = self.create_subscription(Bool, "/policy/estop", self.on_estop_topic, LATCHED)
         self.pub_cmd = self.create_publisher(JointCommand, "/joint_command", COMMAND_QOS)
         self._cmd_msg = CommandMessage(self.runner.joint_names)
@@ -416,6 +424,21 @@ class PolicyNode(Node):
         self._tick_unticked_instant()
         if self._prewarm_lead > 0:
             self._ahead_of_tick()
+
+    def on_reference_raw(self, modality: str, data: bytes) -> None:
+        """A serialized reference: stashed as it is when no tick uses its modality, or when one of the same
+        modality was handled less than half a period ago (wall clock: a flood is then parsed at most once
+        per half period, its newest message by the tick that needs it); else deserialized and handled."""
+        now = self.now()
+        with self._lock:
+            if self.ctl.stash_if_inactive(modality, data, now):
+                return
+            t = time.monotonic()
+            if not self._sim_time and t - self._last_ref_handled[modality] < 0.5 * self.period:
+                self.ctl.stash(modality, data, now)
+                return
+            self._last_ref_handled[modality] = t
+        self.on_reference(modality, deserialize_message(data, REFERENCE_TYPES[modality]))
 
     def on_reference(self, modality: str, msg) -> None:
         if self._ref_queue is not None:

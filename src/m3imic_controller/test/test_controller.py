@@ -501,3 +501,27 @@ def test_a_late_tick_waits_one_tick_for_state_that_may_be_queued_behind_it(runne
     for k in range(16):
         ctl2.tick(loop2.t + k * DT)
     assert ctl2.sm.state is State.DAMPING and ctl2.stale_grace_ticks == 0
+
+
+def test_stashed_payloads_are_decoded_once_when_used_and_superseded_ones_never(runner):
+    """The node stashes serialized bytes (inactive modalities, and a flood coalesced to one message per
+    half period): only the newest is decoded and parsed, by the tick that needs it."""
+    ctl = make(runner)
+    loop = Loop(ctl).step(60)
+    decoded = []
+
+    def decode(modality, payload):
+        decoded.append(payload)
+        if payload == "garbage":
+            raise ValueError("not a RobotReference")
+        return ref_msg(modality, loop.t)
+
+    ctl.decode = decode
+    for k in range(50):
+        ctl.stash("robot", f"payload {k}", loop.t)
+    assert ctl.superseded_references == 49 and decoded == []
+    assert ctl.fresh_reference("robot", loop.t) is not None and decoded == ["payload 49"]
+    n = ctl.dropped_references
+    ctl.stash("robot", "garbage", loop.t)
+    ctl.fresh_reference("robot", loop.t)
+    assert ctl.dropped_references == n + 1 and "undecodable" in ctl.last_problem
