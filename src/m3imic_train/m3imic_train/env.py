@@ -195,12 +195,15 @@ class M3imicEnv:
     def _uniform(self, shape, half: float) -> torch.Tensor:
         return (torch.rand(shape, generator=self.gen) * 2.0 - 1.0) * half
 
-    def reset_at_segments(self, segments: torch.Tensor) -> TensorDict:
+    def reset_at_segments(self, segments: torch.Tensor, from_rest: bool = False) -> TensorDict:
         """Restart every environment in the given 1 s segments (one per env); returns the observations.
 
         The evaluation uses this to spread its starts evenly over the clips
         instead of drawing them at random, which is what made two evaluations
-        of one policy differ by more than their standard error.
+        of one policy differ by more than their standard error. ``from_rest``:
+        the robot starts standing still in the default pose under the
+        reference's pelvis (its heading), as a robot does when a teleoperator
+        or a clip starts moving — not in the reference's state.
         """
         segments = torch.as_tensor(segments, dtype=torch.long)
         if segments.shape != (self.num_envs,):
@@ -208,8 +211,21 @@ class M3imicEnv:
         if segments.min() < 0 or segments.max() >= self.motions.num_segments:
             raise ValueError(f"reset_at_segments: segment ids must lie in [0, {self.motions.num_segments})")
         self._reset(torch.arange(self.num_envs), segments)
+        if from_rest:
+            self._put_at_rest()
         self._obs = self._observations()
         return self._obs
+
+    def _put_at_rest(self) -> None:
+        """Every robot in the default pose, standing still, under its reference pelvis with its heading."""
+        f = self.motions.frame_index(self.clip, self.t)
+        n = self.num_envs
+        root_pos = self.motions.root_pos[f].clone()
+        root_pos[:, 2] = robot.DEFAULT_ROOT_HEIGHT
+        root_quat = tr.yaw_quat(self.motions.root_quat[f])
+        q = self.default_q.expand(n, -1)
+        qpos = torch.cat([root_pos, root_quat, q], -1).double().numpy()
+        self.backend.set_state(np.arange(n), qpos, np.zeros((n, self.backend.model.nv)))
 
     def _reset(self, env_ids: torch.Tensor, segments: torch.Tensor | None = None) -> None:
         """Reference-state initialisation at a curriculum-sampled (or the given) point, with noise."""

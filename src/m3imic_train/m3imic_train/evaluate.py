@@ -183,6 +183,11 @@ STARTS = ("even", "random")
 SUCCESS = ("strict", "paper")
 
 
+def random_segments(num_segments: int, n: int, seed: int) -> torch.Tensor:
+    """``n`` segment ids drawn uniformly with replacement."""
+    return torch.randint(0, num_segments, (n,), generator=torch.Generator().manual_seed(seed))
+
+
 def even_segments(num_segments: int, n: int, seed: int) -> torch.Tensor:
     """``n`` segment ids spread evenly over ``num_segments`` (systematic sampling, one random offset)."""
     u = float(torch.rand(1, generator=torch.Generator().manual_seed(seed)))
@@ -191,7 +196,8 @@ def even_segments(num_segments: int, n: int, seed: int) -> torch.Tensor:
 
 def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], modalities: list[str],
              num_envs: int = 64, clips: list[str] | None = None, seed: int = 1,
-             base_cfg: EnvConfig | None = None, starts: str = "even", success: str = "strict") -> dict:  # fmt: skip
+             base_cfg: EnvConfig | None = None, starts: str = "even", success: str = "strict",
+             from_rest: bool = False) -> dict:  # fmt: skip
     """Metrics[split][modality] for an artifact; artifact metadata is validated first."""
     if starts not in STARTS:
         raise ValueError(f"starts must be one of {STARTS}, got {starts!r}")
@@ -199,7 +205,7 @@ def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], mo
         raise ValueError(f"success must be one of {SUCCESS}, got {success!r}")
     policy, meta = artifact.load_artifact(policy_path)
     results: dict = {"policy": str(policy_path), "provenance": meta.get("provenance", {}), "starts": starts,
-                     "success": success, "seed": seed, "splits": {}}  # fmt: skip
+                     "success": success, "seed": seed, "from_rest": from_rest, "splits": {}}  # fmt: skip
     for split in splits:
         lib = MotionLibrary.from_folder(dataset, split=split, names=clips or None)
         results["splits"][split] = {"clips": lib.num_clips, "per_clip": {}}
@@ -211,8 +217,10 @@ def evaluate(policy_path: str | Path, dataset: str | Path, splits: list[str], mo
                                                            end_effector_height=math.inf, anchor_drift=0.0)
             env = M3imicEnv(cfg, lib)
             try:
-                if starts == "even":
-                    env.reset_at_segments(even_segments(lib.num_segments, num_envs, seed))
+                if starts == "even" or from_rest:
+                    seg = even_segments(lib.num_segments, num_envs, seed) if starts == "even" else \
+                        random_segments(lib.num_segments, num_envs, seed)  # fmt: skip
+                    env.reset_at_segments(seg, from_rest=from_rest)
                 m = run_episodes(env, policy, modality, end_at_violation=success == "paper")
             finally:
                 env.close()
@@ -321,6 +329,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="even: starts spread evenly over the clips' segments (default); random: drawn with replacement")  # fmt: skip
     ap.add_argument("--success", choices=SUCCESS, default="strict",
                     help="strict: 45 deg test and no training termination (default); paper: the 45 deg test alone")  # fmt: skip
+    ap.add_argument("--from-rest", action="store_true",
+                    help="start every episode with the robot standing still in the default pose under the reference's "
+                         "pelvis (default: in the reference's state, with its velocity)")  # fmt: skip
     ap.add_argument("--out", default="outputs/eval", help="folder for eval.md, eval.json, error.png")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -331,14 +342,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         res = evaluate(a.policy, a.dataset, a.splits.split(","), mods, a.num_envs, a.clips, a.seed, starts=a.starts,
-                       success=a.success)  # fmt: skip
+                       success=a.success, from_rest=a.from_rest)  # fmt: skip
     except (artifact.ArtifactError, ValueError, FileNotFoundError) as e:
         print(f"m3imic-eval: {e}", file=sys.stderr)
         return 2
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(res)
-    starts = f"{a.num_envs} starts per row, {a.starts} (seed {a.seed}), success: {a.success}"
+    starts = (f"{a.num_envs} starts per row, {a.starts} (seed {a.seed}){', from rest' if a.from_rest else ''}, "
+              f"success: {a.success}")  # fmt: skip
     cats = category_table(res)
     (out / "eval.md").write_text(f"# m3imic-eval of {a.policy}\n\n{starts}\n\n{table}{cats}{per_clip_table(res)}")
     (out / "eval.json").write_text(json.dumps(res, indent=1))

@@ -227,3 +227,15 @@ def test_reset_root_velocity_noise(dataset):
     assert dv[:, 2].abs().max() <= 0.2 + 1e-5 and dv[:, 2].abs().max() > 0.1
     e.close()
     assert all(v == 0.0 for v in vars(EnvConfig().evaluation().reset_noise).values())
+
+
+def test_reset_from_rest_stands_still_in_the_default_pose_under_the_reference(dataset):
+    lib = MotionLibrary.from_folder(dataset, split=None)
+    e = M3imicEnv(EnvConfig(num_envs=4).evaluation(), lib)
+    e.reset_at_segments(torch.arange(4) % lib.num_segments, from_rest=True)
+    rb, ref = e._robot(), e._reference()
+    torch.testing.assert_close(rb["joint_pos"], e.default_q.expand(4, -1), atol=1e-6, rtol=0)
+    assert np.abs(e.backend.qvel).max() == 0.0
+    torch.testing.assert_close(rb["body_pos"][:, 0, :2], ref["body_pos"][:, 0, :2], atol=2e-3, rtol=0)
+    assert (lib.body_lin_vel_w[lib.frame_index(e.clip, e.t), 0, :2].norm(dim=-1) > 0.1).any()  # the reference moves
+    e.close()
