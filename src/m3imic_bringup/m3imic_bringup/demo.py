@@ -33,6 +33,7 @@ from m3imic_core import artifact
 
 from . import report
 from .clips import ReferenceClip
+from .recorder import STAYED_BEHIND_RATIO
 from .stack import MODALITIES, DomainLease, NodeProcess, StackConfig, StackRun, isolated_env
 
 
@@ -71,8 +72,17 @@ def honest_verdict(s: dict, prov: dict) -> str:
     if s["frames"] == 0:
         lines.append("No frame was tracked: the stack did not get going (see logs/).")
     elif s["success"]:
-        lines.append(f"The robot followed {s['episode_s']:.1f} s of the clip without a failure "
-                     f"(E_mpkpe {s['mpkpe_mm']:.0f} mm; the paper reports tens of mm for trained policies).")  # fmt: skip
+        ratio = s.get("travel_ratio")
+        if ratio is not None and ratio < STAYED_BEHIND_RATIO:
+            lines.append(f"The robot stayed up for {s['episode_s']:.1f} s but STAYED BEHIND: its pelvis moved "
+                         f"{s['robot_travel_m']:.2f} m while the reference's moved {s['reference_travel_m']:.2f} m "
+                         f"({100 * ratio:.0f} %), ending {s['drift_m']:.2f} m from it; E_mpkpe "
+                         f"{s['mpkpe_mm']:.0f} mm is root-relative and does not see that.")  # fmt: skip
+        else:
+            lines.append(f"The robot followed {s['episode_s']:.1f} s of the clip without a failure "
+                         f"(E_mpkpe {s['mpkpe_mm']:.0f} mm; the paper reports tens of mm for trained policies; "
+                         f"pelvis travel {s.get('robot_travel_m', 0):.2f} m of the reference's "
+                         f"{s.get('reference_travel_m', 0):.2f} m, {s.get('drift_m', 0):.2f} m apart at the end).")  # fmt: skip
     else:
         lines.append(f"The run FAILED at {s['failure_time_s']:.2f} s of clip time "
                      f"({', '.join(s['failure_reasons'])}); the metrics are means over the "

@@ -29,6 +29,10 @@ from m3imic_core import tracking_metrics as tm
 from .clips import ReferenceClip
 
 FPS = robot.MOTION_FPS
+#: a reference that moves less than this (m) has no travel ratio
+MIN_TRAVEL_M = 0.5
+#: below this travel ratio the demo says the robot stayed behind (the first-ship row asks for >= 80 %)
+STAYED_BEHIND_RATIO = 0.8
 
 
 @dataclass
@@ -65,6 +69,8 @@ class TrackingRecorder:
     samples_skipped: int = 0
     latest_frame: int = -1  # newest frame any sample showed (also beyond last_frame)
     _pending: list = field(default_factory=list)  # samples received before the reference timing was known
+    _first_xy: tuple | None = None  # (robot, reference) world pelvis xy at the first counted frame
+    _last_xy: tuple | None = None  # ... and at the newest one
 
     @property
     def last_frame(self) -> int:
@@ -113,6 +119,10 @@ class TrackingRecorder:
             ref["body_pos_w"][None], ref["body_quat_w"][None], ref["body_lin_vel_w"][None], ref["joint_pos"][None],
         )  # fmt: skip
         self.acc.add(m)
+        xy = (s.body_pos[tm.ANCHOR, :2].copy(), np.asarray(ref["body_pos_w"][tm.ANCHOR, :2], float).copy())
+        if self._first_xy is None:
+            self._first_xy = xy
+        self._last_xy = xy
         self.frames.append(f)
         self.stamps.append(s.stamp)
         self.policy_states.append(self.policy_state)
@@ -126,7 +136,21 @@ class TrackingRecorder:
         out["missing_frames"] = int(self.last_frame - len(self.frames)) if self.frames else self.last_frame
         ff = out["failure_step"]
         out["failure_time_s"] = None if ff is None else self.frames[ff] / FPS
+        out.update(self.travel())
         return out
+
+    def travel(self) -> dict:
+        """World-frame pelvis travel of robot and reference over the counted frames, the travel ratio
+        and the horizontal distance between the two at the end (the demo resets the robot onto the
+        clip's first frame, so both are in one frame). The paper's metrics are root-relative: only
+        these show a robot that marches in place while its reference walks away."""
+        if self._first_xy is None:
+            return {"robot_travel_m": 0.0, "reference_travel_m": 0.0, "travel_ratio": None, "drift_m": 0.0}
+        robot_m = float(np.linalg.norm(self._last_xy[0] - self._first_xy[0]))
+        ref_m = float(np.linalg.norm(self._last_xy[1] - self._first_xy[1]))
+        return {"robot_travel_m": robot_m, "reference_travel_m": ref_m,
+                "travel_ratio": robot_m / ref_m if ref_m >= MIN_TRAVEL_M else None,
+                "drift_m": float(np.linalg.norm(self._last_xy[0] - self._last_xy[1]))}  # fmt: skip
 
 
 def _anchor_only(v_w: np.ndarray) -> np.ndarray:

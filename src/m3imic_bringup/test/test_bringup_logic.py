@@ -188,3 +188,25 @@ def test_stack_call_asks_again_when_an_answer_is_lost():
     assert (cli.requests, cli.removed) == (3, 2) and len(logged) == 2 and "/sim/pause" in logged[0]
     with pytest.raises(RuntimeError, match="/sim/pause did not answer"):
         run.call(Client(lost=10**9), object(), timeout=0.05, attempt_timeout=0.01)
+
+
+def test_recorder_travel_and_the_verdict_see_a_robot_that_stays_behind(clip):
+    """The walk's reference pelvis moves ~1 m in 2 s; a robot that marches on the spot scores on the
+    root-relative metrics, and the travel ratio and the demo's verdict say what happened."""
+    from m3imic_bringup.demo import honest_verdict
+
+    follow, stay = TrackingRecorder(clip, seconds=2.0), TrackingRecorder(clip, seconds=2.0)
+    for rec in (follow, stay):
+        rec.on_reference(0.0, 0)
+    for f in range(1, 101):
+        follow.add(_sample_of_reference(clip, f, f / 50))
+        s = _sample_of_reference(clip, f, f / 50)
+        s.body_pos[:, :2] -= clip.arrays["body_pos_w"][f, 0, :2] - clip.arrays["body_pos_w"][1, 0, :2]  # on the spot
+        stay.add(s)
+    a, b = follow.summary(), stay.summary()
+    assert a["reference_travel_m"] > 0.5 and a["travel_ratio"] == pytest.approx(1.0) and a["drift_m"] < 1e-9
+    assert b["travel_ratio"] < 0.05 and b["drift_m"] == pytest.approx(b["reference_travel_m"], rel=1e-6)
+    assert b["success"] and b["mpkpe_mm"] < 1e-3  # what the paper's metric sees: nothing wrong
+    for s in (a, b):
+        s.update(hold_base=False, sim_fallen=False, nonfinite_commands=0, first_tracking_frame=0)
+    assert "followed" in honest_verdict(a, {}) and "STAYED BEHIND" in honest_verdict(b, {})
