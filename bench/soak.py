@@ -14,8 +14,10 @@ E-stop latch file) on a ROS domain of its own, then repeats a one-minute cycle:
 * 40 s ``kill -9`` of the policy node, restarted 2 s later (it must come back to TRACKING).
 
 Every ``/joint_command`` is checked (finite; with kp > 0 targets within the soft limits) and
-every entry into DAMPING is recorded with its reason. A trip outside the 10 s after a restart is
-*spurious*: nothing that was injected explains it. Writes a markdown report with the figures.
+every entry into DAMPING is recorded with its reason. A trip of a settled node (more than 5 s
+after it first reported TRACKING) is *spurious*: nothing injected asks for DAMPING (a malformed
+message must be dropped, not trip the robot); the report counts those during a flood and those
+outside. Writes a markdown report with the figures.
 Run it beside whatever load it should survive (the team runs it beside a training run).
 """
 
@@ -35,7 +37,8 @@ import numpy as np
 CYCLE_S = 60.0
 FLOOD = (20.0, 30.0)
 KILL_AT, RESTART_AFTER = 40.0, 2.0
-RESTART_GRACE_S = 10.0
+RESTART_GRACE_S = 5.0  # after a (re)started node first reports TRACKING
+FLOOD_AFTER_S = 3.0  # a trip this soon after a flood counts as the flood's
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -70,8 +73,10 @@ def main(argv: list[str] | None = None) -> int:
             "clip": str(motion.default_clip_path()), "mode": "loop", "align_source": "odom"}),  # fmt: skip
     }
     starts = [time.monotonic()]
+    tracking_since: list[float | None] = [None]  # per policy-node start: when it first reported TRACKING
 
     def start_policy():
+        tracking_since.append(None)
         nodes["policy_node"] = NodeProcess("m3imic_controller", "policy_node", parameters=policy_params,
                                            log_dir=logs / f"policy_{len(starts)}", env=env)  # fmt: skip
 
@@ -93,10 +98,14 @@ def main(argv: list[str] | None = None) -> int:
         stats["violations"] += 0 if ok else 1
 
     def on_status(msg: PolicyStatus) -> None:
+        t = time.monotonic()
+        if msg.state == "TRACKING" and tracking_since[-1] is None:
+            tracking_since[-1] = t
         if msg.state == "DAMPING" and last_state["state"] != "DAMPING":
-            t = time.monotonic()
-            spurious = t - starts[-1] > RESTART_GRACE_S
-            trips.append((t - starts[0], msg.message, spurious))
+            settled = tracking_since[-1] is not None and t - tracking_since[-1] > RESTART_GRACE_S
+            phase = (t - starts[0]) % CYCLE_S
+            during_flood = FLOOD[0] <= phase < FLOOD[1] + FLOOD_AFTER_S
+            trips.append((t - starts[0], msg.message, settled, during_flood))
         last_state["state"] = msg.state
         stats[f"status_{msg.state}"] += 1
 
@@ -171,7 +180,8 @@ def main(argv: list[str] | None = None) -> int:
         lease.release()
 
     minutes = (time.monotonic() - t0) / 60.0
-    spurious = [t for t in trips if t[2]]
+    settled = [t for t in trips if t[2]]
+    steady = [t for t in settled if not t[3]]
     tried = {k.removeprefix("malformed_"): v for k, v in stats.items() if k.startswith("malformed_")}
     report = "\n".join([
         "# Reliability: soak of the running stack",
@@ -182,20 +192,23 @@ def main(argv: list[str] | None = None) -> int:
         "| figure | value |",
         "|---|---|",
         f"| duration | {minutes:.1f} min |",
+        f"| machine | {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end |",
         *(f"| malformed messages tried, {k} | {v} |" for k, v in sorted(tried.items())),
         f"| faults injected: policy node kill -9 + restart | {stats['policy_kills']} |",
         f"| joint commands checked | {stats['commands']} |",
         f"| commands non-finite or outside the soft limits with kp > 0 | {stats['violations']} |",
         f"| DAMPING entries (all) | {len(trips)} |",
-        f"| spurious trips (DAMPING later than {RESTART_GRACE_S:g} s after a start) | {len(spurious)} |",
+        f"| spurious trips during a flood (or {FLOOD_AFTER_S:g} s after), node settled | {len(settled) - len(steady)} |",
+        f"| spurious trips outside floods, node settled | {len(steady)} |",
         "",
-        *(["Trips:", "", *(f"- {t:.1f} s: {why}{' (spurious)' if sp else ''}" for t, why, sp in trips), ""] if trips else []),
+        *(["Trips:", "", *(f"- {t:.1f} s: {why}" + (" (node settled" + (", flood)" if fl else ")") if st else " (node starting)")
+                           for t, why, st, fl in trips), ""] if trips else []),
     ])
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(report)
     print(report)
     print(f"logs: {logs}")
-    return 0 if stats["violations"] == 0 and not spurious else 1
+    return 0 if stats["violations"] == 0 and not settled else 1
 
 
 if __name__ == "__main__":
