@@ -111,8 +111,14 @@ class Rig:
         assert ok, f"never reached {state}; states seen {sorted(set(seen))}, last: {self.status[-1].message if self.status else 'no status'}"
         return self.status[-1]
 
-    def call(self, client, request):
-        res = self.graph.call(client, request, timeout=15.0)
+    def call(self, client, request, timeout: float = 15.0):
+        """The response, asking again every 10 s (a restarted server can miss the first request)."""
+        import time
+
+        deadline = time.monotonic() + timeout
+        res = None
+        while res is None and time.monotonic() < deadline:
+            res = self.graph.call(client, request, timeout=min(10.0, max(0.1, deadline - time.monotonic())))
         assert res is not None, "service call timed out"
         return res
 
@@ -422,12 +428,13 @@ def test_estop_survives_a_restart_of_the_node(ros_graph, start_node, artifact_pa
     first.proc.kill()  # kill -9: no chance to clean up
     first.proc.wait(10)
     rig.status.clear()
-    start_node(PKG, EXE, node_name="policy_node", parameters=params)
+    start_node(PKG, EXE, node_name="policy_node", parameters=params, log_dir=tmp_path / "restarted")
     rig.wait_state("DAMPING", 60.0, seen=True)
     assert all(s.state == "DAMPING" for s in rig.status), [s.state for s in rig.status][:5]
-    res = rig.call(rig.cli_enable, rig.Trigger.Request())
+    # (the clients find the new node's services anew: generous timeouts on a loaded machine)
+    res = rig.call(rig.cli_enable, rig.Trigger.Request(), timeout=60.0)
     assert not res.success and "E-stop" in res.message
-    assert rig.call(rig.cli_estop, rig.SetBool.Request(data=False)).success
+    assert rig.call(rig.cli_estop, rig.SetBool.Request(data=False), timeout=60.0).success
     assert not latch.exists()
 
 
