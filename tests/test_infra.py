@@ -50,9 +50,10 @@ def test_lock_covers_requirements_and_data_packages():
             assert lock[name] == ver, f"{name}: requirements.in asks {ver}, lock has {lock[name]}"
     for name, ver in _pins(REQ / "data-nodeps.txt").items():
         assert lock.get(name) == ver, f"data-only package {name}=={ver} must be in lock.txt"
-    # their heavy dependencies must not have crept in
+    # their heavy dependencies must not have crept in (unless the stack itself asks for one)
+    wanted = _pins(REQ / "requirements.in")
     for heavy in ("mujoco-warp", "warp-lang", "unilab", "unilab-rl", "onnxruntime", "numba"):
-        assert heavy not in lock, f"{heavy} is a dependency of a data-only package; keep it out"
+        assert heavy not in lock or heavy in wanted, f"{heavy} is a dependency of a data-only package; keep it out"
 
 
 def _summary(tmp_path, files, *extra):
