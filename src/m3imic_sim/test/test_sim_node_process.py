@@ -156,7 +156,8 @@ def run_lockstep(ros_graph, start_node, name, commands):
 
 def test_lockstep_is_deterministic(ros_graph, start_node):
     rng = np.random.default_rng(5)
-    commands = [hold_command(robot.DEFAULT_JOINT_POS + rng.normal(0.0, 0.15, 29)) for _ in range(60)]
+    lo, hi = robot.JOINT_LIMITS[:, 0], robot.JOINT_LIMITS[:, 1]  # the command check refuses targets past them
+    commands = [hold_command(np.clip(robot.DEFAULT_JOINT_POS + rng.normal(0.0, 0.15, 29), lo, hi)) for _ in range(60)]
     a, ia = run_lockstep(ros_graph, start_node, "sim_a", commands)
     b, ib = run_lockstep(ros_graph, start_node, "sim_b", commands)
     assert a.shape == (61, 87)
