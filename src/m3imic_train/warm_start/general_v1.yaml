@@ -1,13 +1,12 @@
 dataset: data/m3imic_dataset
 split: train
-clips:
-- amp_WalkandRun_*
+clips: []
 max_clips: 0
-run_dir: runs/loco_v8
-iterations: 3000
+run_dir: runs/general_v1
+iterations: 20000
 save_interval: 10
 keep_last: 10
-keep_every: 500
+keep_every: 100
 network: default
 seed: 0
 torch_threads: 1
@@ -45,7 +44,7 @@ env:
     anchor_height: 0.25
     gravity_z: 0.8
     end_effector_height: 0.25
-    anchor_drift: 0.5
+    anchor_drift: 1.0
   reward_weights:
     anchor_lin_vel: 1.0
     anchor_orientation: 0.5
@@ -57,6 +56,7 @@ env:
     joint_limit: -10.0
     undesired_contacts: -0.1
     anchor_position: 0.5
+    end_effector_height: 3.0
   reward_sigmas:
     anchor_lin_vel: 0.5
     anchor_orientation: 0.4
@@ -65,6 +65,7 @@ env:
     body_lin_vel: 1.0
     body_ang_vel: 3.14
     anchor_position: 0.3
+    end_effector_height: 0.1
 ppo:
   num_steps_per_env: 24
   num_learning_epochs: 5
@@ -85,3 +86,4 @@ ppo:
   update_threads: 0
   warm_start_lr_ramp: 50
   ae_mixed_precision: true
+  ae_lr_schedule: follow_ppo
