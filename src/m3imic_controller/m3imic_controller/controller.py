@@ -49,6 +49,7 @@ its latent, microseconds — and everything else under one lock.
 
 from __future__ import annotations
 
+import math
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -93,6 +94,7 @@ class PreparedReference:
     ref: ri.ReferenceWindow | None
     latent: object | None
     error: ri.ReferenceRejected | None
+    arrival: float = math.inf  # node time the message arrived
 
 
 @dataclass
@@ -259,12 +261,20 @@ class PolicyController:
         latent = None
         if self.encode_on_arrival and self.runner.use_act and modality in self._modalities_in_use():
             latent = self.runner.encode(window, modality)  # the encoder runs once per window, not per tick
-        return PreparedReference(modality, ref, latent, None)
+        return PreparedReference(modality, ref, latent, None, now)
 
     def store_reference(self, prep: PreparedReference) -> str:
         """Make a prepared reference the newest of its modality (with its latent, if it has one, as one
         swap); returns '' or why it was dropped. Cheap: the part a node runs under its lock."""
         modality, e = prep.modality, prep.error
+        prev = self.refs.get(modality)
+        if (e is None and prev is not None and prep.ref.frame_index < prev.frame_index
+                and prep.ref.stamp <= prev.stamp <= prep.arrival):  # fmt: skip
+            # frame_index never decreases within a stream (docs/interfaces.md): an older index that is not
+            # also newer in time is a reordered or replayed message. A restarted source has newer stamps;
+            # after a clock jump back (a sim reset) the old stream lies in the future and is not compared.
+            e = ri.ReferenceRejected("order", f"frame_index {prep.ref.frame_index} after {prev.frame_index}, "
+                                              f"stamp not newer ({prep.ref.stamp:.3f} <= {prev.stamp:.3f} s)")  # fmt: skip
         if e is not None:
             self.dropped_references += 1
             self.drop_reasons[f"{modality}:{e.kind}"] += 1

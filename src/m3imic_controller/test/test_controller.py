@@ -525,3 +525,21 @@ def test_stashed_payloads_are_decoded_once_when_used_and_superseded_ones_never(r
     ctl.stash("robot", "garbage", loop.t)
     ctl.fresh_reference("robot", loop.t)
     assert ctl.dropped_references == n + 1 and "undecodable" in ctl.last_problem
+
+
+def test_a_reference_whose_frame_index_goes_back_is_dropped_unless_its_stamp_is_newer(runner):
+    """frame_index never decreases within a stream: an older index with an older or equal stamp is a
+    reordered or replayed message (dropped, counted); a restarted reference node (index 0 again, newer
+    stamps) is a new stream and accepted."""
+    ctl = make(runner)
+    Loop(ctl).step(60)
+    q = np.tile(robot.DEFAULT_JOINT_POS, (10, 1))
+    assert ctl.on_reference("robot", testing.robot_reference_msg(1.2, q, frame_index=60), 1.2) == ""
+    why = ctl.on_reference("robot", testing.robot_reference_msg(1.18, q, frame_index=59), 1.2)
+    assert "frame_index 59 after 60" in why and ctl.drop_reasons["robot:order"] == 1
+    assert ctl.on_reference("robot", testing.robot_reference_msg(1.2, q, frame_index=60), 1.2) == ""  # sent again
+    assert ctl.on_reference("robot", testing.robot_reference_msg(1.24, q, frame_index=0), 1.24) == ""  # a restart
+    assert ctl.refs["robot"].frame_index == 0
+    # after a clock jump back (a sim reset) the old stream lies in the future: a new one is accepted
+    assert ctl.on_reference("robot", testing.robot_reference_msg(5.0, q, frame_index=300), 5.0) == ""
+    assert ctl.on_reference("robot", testing.robot_reference_msg(0.5, q, frame_index=3), 0.5) == ""
