@@ -464,7 +464,8 @@ def main() -> int:
             rows.append(run_phase("baseline", "robot", a.baseline_duration, policy, work, lease.domain_id, tuple(a.param)))
         for m in a.modalities:
             rows.append(run_phase("policy", m, a.duration, policy, work, lease.domain_id, tuple(a.param)))
-    print(f"\npolicy_node benchmark ({os.cpu_count()} CPUs, policy {policy}, params {a.param or 'defaults'}); logs in {work}")
+    print(f"\npolicy_node benchmark ({os.cpu_count()} CPUs, policy {Path(policy).name}, params {a.param or 'defaults'})")
+    print(f"logs: {work}", file=sys.stderr)  # a machine's path: not part of the report
     hdr = f"{'run':<16}{'s':>6}{'compute p50/p99/max ms':>26}{'jitter p50/p99/max ms':>26}{'missed':>8}{'load':>11}"
     print(hdr)
     print("-" * len(hdr))

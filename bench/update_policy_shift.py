@@ -16,7 +16,7 @@ after:
 * ``both``     — the whole update.
 
 PPO's adaptive schedule keeps its own step near ``desired_kl``; an autoencoder step that moves the
-policy several times as far is a drift PPO never sees (docs/training_log.md, session 10). Each condition
+policy several times as far is a drift PPO never sees (docs/training_log.md, `loco_v9`–`loco_v12`). Each condition
 starts from the same checkpoint state; ``--repeats`` rollouts per condition show the spread.
 """
 

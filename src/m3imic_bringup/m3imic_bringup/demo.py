@@ -45,7 +45,8 @@ def policy_description(path: str) -> tuple[str, dict]:
         return f"policy {p}: unreadable metadata ({e})", {}
     prov = meta.get("provenance", {})
     it, steps = prov.get("iteration"), prov.get("env_steps")
-    desc = (f"policy {p}{' (the shipped default)' if not path else ''}: {prov.get('checkpoint', '?')}, training "
+    shown = "m3imic_core/policies/" + p.name if not path else str(p)  # reports name no machine's install path
+    desc = (f"policy {shown}{' (the shipped default)' if not path else ''}: {prov.get('checkpoint', '?')}, training "
             f"iteration {it}, {steps if steps is not None else '?'} env steps, clips {prov.get('clips', '?')}, "
             f"exported {prov.get('exported', '?')}")  # fmt: skip
     return desc, prov

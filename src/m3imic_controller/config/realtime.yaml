@@ -1,6 +1,6 @@
 # policy_node on a robot computer: the scheduling that met the 50 Hz goals for all three modalities in
 # one 5-min run each (compute p99 0.86-0.96 ms, period jitter p99 0.14-0.26 ms) on two cores shared with
-# a training run (README "Benchmark", session 7; session 8 there: the missed ticks left are freezes of the
+# a training run (README "Benchmark"; there: the missed ticks left are freezes of the
 # whole VM, seen by a FIFO witness on every CPU). Load it after params.yaml:
 #   ros2 run m3imic_controller policy_node --ros-args --params-file params.yaml --params-file realtime.yaml
 # realtime_priority needs CAP_SYS_NICE (or an rtprio limit for the user); without it the node warns and

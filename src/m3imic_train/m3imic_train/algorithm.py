@@ -17,11 +17,11 @@ The method minimises that sum with one optimizer, so the autoencoder learns at
 PPO's adaptive rate; ``ae_lr_schedule="follow_ppo"`` (the default) keeps that:
 each update the autoencoder's Adam gets PPO's current rate times
 ``ae_learning_rate / learning_rate``. ``"fixed"`` keeps ``ae_learning_rate``
-whatever PPO does, as this project did until session 10: with PPO's rate at
+whatever PPO does, as this project did until `loco_v9`: with PPO's rate at
 its 1e-5 floor, one autoencoder update at 1e-3 moved the actor's action
 distribution 2.5-6x as far (KL 0.034-0.090) as PPO's own trust-region-limited
 step (KL 0.013-0.017), because the actor reads the robot encoder's latent
-(``bench/update_policy_shift.py``; docs/training_log.md, session 10).
+(``bench/update_policy_shift.py``; docs/training_log.md, `loco_v9`–`loco_v12`).
 
 Two things keep the update cheap on a CPU without changing what is computed:
 
@@ -151,7 +151,7 @@ class M3imicPPO(PPO):
         A fresh Adam's first steps have size ``lr`` on every weight whatever the gradient (its
         second-moment estimate starts from one sample): from a trained policy at PPO's 1e-3 one
         update moved the actor's first layer by 3.7 % and took success from 89.6 to 51.4 %
-        (docs/training_log.md, session 9). The adaptive schedule still lowers PPO's rate as it likes.
+        (docs/training_log.md, `loco_v8`). The adaptive schedule still lowers PPO's rate as it likes.
         """
         if self._updates_done >= self.lr_warmup_updates:
             return

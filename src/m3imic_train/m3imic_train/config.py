@@ -39,7 +39,7 @@ class PPOConfig:
     init_std: float = 1.0
     ae_learning_rate: float = 1e-3
     #: "follow_ppo" (the method's one optimizer): the AE's rate is PPO's adaptive rate x ae_learning_rate /
-    #: learning_rate; "fixed": ae_learning_rate throughout (before session 10; let the latent drift, algorithm.py)
+    #: learning_rate; "fixed": ae_learning_rate throughout (before `loco_v9`; let the latent drift, algorithm.py)
     ae_lr_schedule: str = "follow_ppo"
     ae_epochs: int = 5  # autoencoder passes over each rollout (method: same as PPO epochs)
     update_threads: int = 0  # torch threads for the update (0: as torch_threads); >1 only on an idle machine

@@ -14,9 +14,9 @@ starts, two seeds of one policy were 5 points apart). Per episode:
   reference for the whole episode and no termination fired (``--success
   strict``, the default); ``--success paper`` applies the paper's criterion
   alone: the training terminations are off and an episode ends at its first
-  45 deg violation (the session-8 policy: 89.6 % strict, 91.8 % paper, the
+  45 deg violation (the `loco_v7`/`loco_v6` blend: 89.6 % strict, 91.8 % paper, the
   difference being feet kept lower than a jog's; docs/training_log.md,
-  session 10);
+  `loco_v9`–`loco_v12`);
 * E_mpkpe — root-relative mean per-keypoint position error of the 14 tracked
   bodies (mm), averaged over the episode's steps;
 * E_mpjae — mean absolute joint angle error (rad);

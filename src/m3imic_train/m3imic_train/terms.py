@@ -82,8 +82,8 @@ def end_effector_height(s: TrackingState, sigma: float) -> torch.Tensor:
     of the ``end_effector_height`` termination). Off by default (not in the method's table). Why it
     is there: in ``body_position`` (σ 0.3, error averaged over 14 bodies) a foot 0.25 m too low costs
     5 % of the term, and the loco policies keep their feet 0.03-0.15 m up where a jog lifts them to
-    0.3-0.4 m: that termination, not a fall, is the first reason in 87 % of the session-8 policy's
-    failed episodes (docs/training_log.md, session 10)."""
+    0.3-0.4 m: that termination, not a fall, is the first reason in 87 % of the `loco_v7`/`loco_v6` blend's
+    failed episodes (docs/training_log.md, `loco_v9`–`loco_v12`)."""
     return _exp(end_effector_height_error(s).square().mean(-1), sigma)
 
 

@@ -269,7 +269,7 @@ def test_learner_device_choice(tmp_path, capsys):
 def test_autoencoder_rate_follows_ppo_or_stays_fixed(tmp_path, schedule):
     """The method trains PPO and the autoencoder with one optimizer, so the autoencoder follows PPO's
     adaptive rate (scaled by ae_learning_rate / learning_rate); at a fixed 1e-3 it moved the policy
-    more than PPO did (docs/training_log.md, session 10)."""
+    more than PPO did (docs/training_log.md, `loco_v9`–`loco_v12`)."""
     ds = make_tiny_dataset(tmp_path / "ds")
     cfg = _cfg(ds, tmp_path / "run", 2)
     cfg.ppo.ae_lr_schedule = schedule
