@@ -87,6 +87,14 @@ def _diff(expected: Any, actual: Any, path: str, out: list[str], rtol: float = 1
     out.append(f"{path}: this stack has {expected!r}, the artifact has {actual!r}")
 
 
+def fact_differences(meta: dict[str, Any]) -> list[str]:
+    """One line per robot fact or layout entry in which ``meta`` differs from this stack (any format)."""
+    problems: list[str] = []
+    for key, exp in expected_metadata().items():
+        _diff(exp, meta.get(key), key, problems)
+    return problems
+
+
 def validate_metadata(meta: dict[str, Any], source: str = "policy") -> None:
     """Raise :class:`ArtifactError` listing every field that differs from this stack."""
     if meta.get("artifact_version") != ARTIFACT_VERSION:
@@ -94,9 +102,7 @@ def validate_metadata(meta: dict[str, Any], source: str = "policy") -> None:
             f"{source}: artifact_version {meta.get('artifact_version')!r}, "
             f"this stack reads version {ARTIFACT_VERSION}"
         )
-    problems: list[str] = []
-    for key, exp in expected_metadata().items():
-        _diff(exp, meta.get(key), key, problems)
+    problems = fact_differences(meta)
     try:
         interface_methods(meta)
     except ArtifactError as e:
@@ -247,7 +253,7 @@ def load_artifact(path: str | os.PathLike, sha256_pin: str = "", backend: str = 
     from m3imic_core.numpy_policy import LayoutError, NumpyPolicy
 
     weights, meta = load_weights(path, sha256_pin)
-    eps = _check_network(meta, str(path))
+    eps = meta["network"]["normalizer_eps"]  # checked by load_weights
     try:
         if backend == "numpy":
             return NumpyPolicy.from_weights(weights, eps), meta

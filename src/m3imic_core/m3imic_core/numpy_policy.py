@@ -99,11 +99,11 @@ class NumpyPolicy:
     """
 
     def __init__(self, encoders, actor, mean: np.ndarray, std_eps: np.ndarray):
+        """The layers :func:`parse_weights` returns (it checks them; :meth:`from_weights` is the way in)."""
         self.encoders = encoders
         self.actor = actor
         self.mean = mean
         self.inv_std = (1.0 / std_eps).astype(np.float32)  # a product per tick instead of a quotient
-        _check_sizes(encoders, actor, mean)
 
     @classmethod
     def from_weights(cls, weights: dict[str, np.ndarray], normalizer_eps: float) -> "NumpyPolicy":

@@ -18,13 +18,16 @@ FIELDS = ("fps", "joint_pos", "joint_vel", "body_pos_w", "body_quat_w", "root_po
           "joint_names", "body_lin_vel_w", "body_ang_vel_w")  # fmt: skip
 
 
-def _load(loader, path, error):
+def _load(loader, path, content, error) -> None:
+    """Write ``content`` to ``path`` and load it: fine, or ``error`` naming the file, nothing else."""
+    if isinstance(content, str):
+        path.write_text(content)
+    else:
+        path.write_bytes(content)
     try:
         loader(path)
     except error as e:
         assert str(path) in str(e), e
-        return False
-    return True
 
 
 @st.composite
@@ -53,9 +56,7 @@ def npz_bytes(draw):
 @FUZZ
 @given(content=st.one_of(st.binary(max_size=400), npz_bytes()))
 def test_motion_npz_loader(tmp_path, content):
-    p = tmp_path / "clip.npz"
-    p.write_bytes(content)
-    _load(motion.load_clip, p, motion.MotionFormatError)
+    _load(motion.load_clip, tmp_path / "clip.npz", content, motion.MotionFormatError)
 
 
 @FUZZ
@@ -64,9 +65,7 @@ def test_motion_npz_loader(tmp_path, content):
 def test_motion_csv_loader(tmp_path, text):
     if not isinstance(text, str):
         text = "\n".join(",".join(repr(v) for v in row) for row in text)
-    p = tmp_path / "clip.csv"
-    p.write_text(text)
-    _load(motion.load_clip, p, motion.MotionFormatError)
+    _load(motion.load_clip, tmp_path / "clip.csv", text, motion.MotionFormatError)
 
 
 @st.composite
@@ -88,6 +87,4 @@ def safetensors_like(draw):
 @FUZZ
 @given(content=st.one_of(st.binary(max_size=300), safetensors_like()))
 def test_policy_artifact_loader(tmp_path, content):
-    p = tmp_path / "policy.safetensors"
-    p.write_bytes(content)
-    _load(artifact.load_artifact, p, artifact.ArtifactError)
+    _load(artifact.load_artifact, tmp_path / "policy.safetensors", content, artifact.ArtifactError)

@@ -177,17 +177,11 @@ def convert_torchscript(old: str | Path, out: str | Path) -> dict:
         eps = float(module.normalizer.eps)
     except Exception as e:  # noqa: BLE001 - whatever the old file is, say which and why
         raise ValueError(f"{old}: not a format-1 m3imic TorchScript artifact ({e})") from None
-    problems = [p for k, exp in artifact.expected_metadata().items() for p in _field_diffs(exp, meta.get(k), k)]
+    problems = artifact.fact_differences(meta)
     if problems:
         raise ValueError(f"{old}: made for another robot/layout: " + "; ".join(problems[:5]))
     provenance = {**meta.get("provenance", {}), "converted_from": Path(old).name}
     return artifact.save_artifact(out, deployed_weights(module), provenance, eps)
-
-
-def _field_diffs(expected, actual, path: str) -> list[str]:
-    out: list[str] = []
-    artifact._diff(expected, actual, path, out)
-    return out
 
 
 def write_warm_start(checkpoint: str | Path, out: str | Path) -> Path:
