@@ -12,8 +12,11 @@ hand it plain arrays from the topics the policy uses. What is drawn:
   sphere and three axes each), placed in the world through the *robot's*
   pelvis position and the reference's root orientation (the message gives
   them in the reference root frame);
-* **human modality**: no body geometry (the SMPL-X body model's joint
-  positions are not available to the stack), only the caption;
+* **human modality** (``/reference/human``): a stick-figure SMPL-X skeleton
+  (:mod:`m3imic_core.human_skeleton`: a mean-adult skeleton posed by the
+  message's rotations, scaled to the G1's size) standing at the *robot's*
+  pelvis, turned by the reference root orientation — posture, not the
+  subject's proportions (the stack has no body model);
 * a **caption**: modality, clip time, policy state and the running E_mpkpe
   (robot modality: the robot's 14 tracked bodies against the ghost's, with
   ``m3imic_core.tracking_metrics``, the evaluation's definition).
@@ -26,7 +29,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from m3imic_core import robot
+from m3imic_core import human_skeleton, robot
 from m3imic_core import rotations as rot
 from m3imic_core.kinematic_pose import KinematicG1, PoseError, qpos_from
 
@@ -35,6 +38,10 @@ GHOST_RGBA = (0.35, 0.65, 1.0, 0.35)
 TARGET_RADIUS = 0.05  # m (large enough to show through the robot's links that it tracks)
 AXIS_LENGTH = 0.16  # m
 AXIS_WIDTH = 0.01  # m
+BONE_RADIUS = 0.025  # m
+SKELETON_RGBA = (1.0, 0.55, 0.15, 0.6)
+#: the skeleton drawn at the G1's size: its standing pelvis height over the rest skeleton's
+HUMAN_SCALE = robot.DEFAULT_ROOT_HEIGHT / human_skeleton.REST_PELVIS_HEIGHT
 
 
 class ReferenceGhost:
@@ -52,6 +59,7 @@ class ReferenceGhost:
         self._ee: tuple[np.ndarray, np.ndarray, np.ndarray] | None = (
             None  # local pos, quat, root quat
         )
+        self._human: tuple[np.ndarray, np.ndarray] | None = None  # body pose (21, 3), root wxyz
         self._err_sum = 0.0
         self._err_n = 0
         self.last_error_mm: float | None = None
@@ -70,7 +78,7 @@ class ReferenceGhost:
         q = qpos_from(root_pos, root_quat_wxyz, joint_names, joint_positions)
         self.kin.set_qpos(q)
         self.modality, self.clip_time = "robot", clip_time
-        self._ee = None
+        self._ee = self._human = None
 
     def set_ee_reference(
         self,
@@ -92,10 +100,24 @@ class ReferenceGhost:
         if r.shape != (4,) or not 0.5 < np.linalg.norm(r) < 1.5:
             raise PoseError(f"root orientation {r.tolist()} (wxyz) is not a unit quaternion")
         self._ee = (p, rot.quat_normalize(q), r / np.linalg.norm(r))
+        self._human = None
         self.modality, self.clip_time = "ee", clip_time
 
-    def set_human_reference(self, clip_time: float | None = None) -> None:
-        """A human (SMPL-X) reference: caption only (see the module docstring)."""
+    def set_human_reference(
+        self,
+        body_pose: np.ndarray,
+        root_quat_wxyz: Sequence[float],
+        clip_time: float | None = None,
+    ) -> None:
+        """Frame 0 of a human reference: (21, 3) SMPL-X axis-angles and the root's wxyz (Z-up world);
+        raises :class:`PoseError` (ghost unchanged) if it cannot be posed."""
+        aa = np.asarray(body_pose, dtype=np.float64)
+        r = np.asarray(root_quat_wxyz, dtype=np.float64)
+        try:
+            human_skeleton.joint_positions(aa, r)
+        except human_skeleton.SkeletonError as e:
+            raise PoseError(str(e)) from e
+        self._human = (aa, r / np.linalg.norm(r))
         self.modality, self.clip_time = "human", clip_time
         self._ee = None
 
@@ -160,6 +182,33 @@ class ReferenceGhost:
             pelvis = robot_data.xpos[self.kin.idx.root_body_id]
             for pos_w, mat in self.ee_world(pelvis):
                 self._add_target(scn, pos_w, mat)
+        elif self.modality == "human" and self._human is not None:
+            joints = self.human_world(robot_data.xpos[self.kin.idx.root_body_id])
+            for parent, child in human_skeleton.BONES:
+                if scn.ngeom >= scn.maxgeom:
+                    return
+                g = scn.geoms[scn.ngeom]
+                mujoco.mjv_initGeom(
+                    g,
+                    mujoco.mjtGeom.mjGEOM_CAPSULE,
+                    np.zeros(3),
+                    np.zeros(3),
+                    np.eye(3).ravel(),
+                    np.array(SKELETON_RGBA, np.float32),
+                )
+                mujoco.mjv_connector(
+                    g, mujoco.mjtGeom.mjGEOM_CAPSULE, BONE_RADIUS, joints[parent], joints[child]
+                )
+                g.segid = -1
+                scn.ngeom += 1
+
+    def human_world(self, pelvis_pos: np.ndarray) -> np.ndarray:
+        """(22, 3) world positions of the human reference's skeleton joints, standing at the robot's
+        pelvis; empty without a human reference."""
+        if self._human is None:
+            return np.empty((0, 3))
+        aa, r = self._human
+        return human_skeleton.joint_positions(aa, r, np.asarray(pelvis_pos), scale=HUMAN_SCALE)
 
     def ee_world(self, pelvis_pos: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """(world position, 3x3 rotation) of each end-effector target, placed at the robot's pelvis."""

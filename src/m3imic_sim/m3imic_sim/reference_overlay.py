@@ -72,7 +72,17 @@ def attach(node: Node, ghost: ReferenceGhost) -> None:
             drop("/reference/ee", str(e))
 
     def on_human(msg: HumanPoseReference) -> None:
-        ghost.set_human_reference(clip_time_of(msg.frame_index))
+        if not msg.frames:
+            return drop("/reference/human", "no frames")
+        f = msg.frames[0]
+        try:
+            ghost.set_human_reference(
+                np.array([_xyz(v) for v in f.body_pose]).reshape(-1, 3),
+                _wxyz(f.root_orientation),
+                clip_time_of(msg.frame_index),
+            )
+        except PoseError as e:
+            drop("/reference/human", str(e))
 
     def on_status(msg: PolicyStatus) -> None:
         ghost.set_policy_status(msg.state, msg.modality)

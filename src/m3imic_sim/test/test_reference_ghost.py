@@ -118,3 +118,72 @@ def test_rendered_frame_shows_the_ghost(tmp_path):
     # translucent and blue: where it is drawn, blue gains on red
     d = (with_ghost - plain)[changed]
     assert (d[:, 2] - d[:, 0]).mean() > 0
+
+
+def _upright_facing_x_wxyz() -> np.ndarray:
+    """SMPL-X root orientation of a subject standing upright facing +x (canonical left/up/forward
+    axes onto world +y/+z/+x)."""
+    from m3imic_core import rotations as rot
+
+    return rot.matrix_to_quat(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+
+
+def test_human_reference_draws_a_skeleton_at_the_robot_pelvis(sim):
+    from m3imic_core import human_skeleton
+
+    ghost = ReferenceGhost(sim.model)
+    pose = np.zeros((21, 3))
+    ghost.set_human_reference(pose, _upright_facing_x_wxyz(), clip_time_of(50))
+    pelvis = sim.data.xpos[sim.idx.root_body_id]
+    joints = ghost.human_world(pelvis)
+    names = human_skeleton.JOINTS
+    head, lw, rw = (joints[names.index(n)] for n in ("head", "left_wrist", "right_wrist"))
+    lf = joints[names.index("left_foot")]
+    np.testing.assert_allclose(joints[0], pelvis)
+    assert head[2] > pelvis[2] + 0.3  # upright
+    assert lw[1] > pelvis[1] + 0.4 > rw[1] + 0.8  # T-pose, left arm to the robot's left (+y)
+    # scaled to the G1: the rest feet reach about the ground from a standing pelvis height
+    assert abs((pelvis[2] - lf[2]) - robot.DEFAULT_ROOT_HEIGHT) < 1e-9
+    scn = _scene(sim)
+    n = scn.ngeom
+    ghost.decorate(scn, sim.data)
+    assert scn.ngeom == n + len(human_skeleton.BONES)
+    assert ghost.caption().startswith("reference: human  |  clip t =  1.00 s")
+
+    # the left elbow bent 90 deg about the body's up axis brings the left hand forward (+x)
+    bent = pose.copy()
+    bent[human_skeleton.JOINTS.index("left_elbow") - 1] = [0.0, -np.pi / 2, 0.0]
+    ghost.set_human_reference(bent, _upright_facing_x_wxyz())
+    lw2 = ghost.human_world(pelvis)[names.index("left_wrist")]
+    le = joints[names.index("left_elbow")]
+    assert lw2[0] - le[0] > 0.15 and abs(lw2[1] - le[1]) < 0.02
+
+    with pytest.raises(PoseError, match="non-finite"):
+        ghost.set_human_reference(pose * np.nan, _upright_facing_x_wxyz())
+    with pytest.raises(PoseError, match="shape"):
+        ghost.set_human_reference(np.zeros((20, 3)), _upright_facing_x_wxyz())
+    with pytest.raises(PoseError, match="unit quaternion"):
+        ghost.set_human_reference(pose, [2.0, 0, 0, 0])
+    # a rejected message leaves the last good one drawn
+    np.testing.assert_allclose(ghost.human_world(pelvis)[names.index("left_wrist")], lw2)
+
+
+def test_rendered_frame_shows_the_human_skeleton(tmp_path):
+    sim = Simulator(SimConfig(hold_base=True))
+    rec, why = open_recorder(sim.model, tmp_path / "h.mp4", fps=10.0, width=160, height=120)
+    if rec is None:
+        pytest.skip(why)
+    sim.refresh()
+    r = rec._renderer
+    r.update_scene(sim.data, camera=rec.camera)
+    plain = r.render().astype(int)
+    ghost = ReferenceGhost(sim.model)
+    ghost.set_human_reference(np.zeros((21, 3)), _upright_facing_x_wxyz())
+    r.update_scene(sim.data, camera=rec.camera)
+    ghost.decorate(r.scene, sim.data)
+    with_skeleton = r.render().astype(int)
+    rec.close()
+    changed = np.abs(with_skeleton - plain).sum(-1) > 30
+    assert changed.mean() > 0.005, "the skeleton is not visible"
+    d = (with_skeleton - plain)[changed]
+    assert (d[:, 0] - d[:, 2]).mean() > 0  # orange: red gains on blue
