@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -58,23 +59,51 @@ def plot_error(
     plt.close(fig)
 
 
-def side_by_side_video(videos: list[Path], out: Path, fps: float = 30.0) -> int:
+def side_by_side_video(
+    videos: list[Path], out: Path, fps: float = 30.0, progress: bool = True
+) -> int:
     """The runs' MP4s next to each other in one MP4 (``--modality all``), frame by frame from the
-    start, as long as the shortest; returns the number of frames written."""
+    start, as long as the shortest; returns the number of frames written. Written beside ``out``
+    and renamed when complete, so a failure leaves no half-written video; a progress bar on stderr."""
     import imageio.v2 as imageio
+    from tqdm import tqdm
 
     readers = [imageio.get_reader(str(v)) for v in videos]
-    writer = imageio.get_writer(
-        str(out), fps=fps, codec="libx264", pixelformat="yuv420p", ffmpeg_log_level="error"
-    )
+    frames_each = [_frame_estimate(r) for r in readers]
+    tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
     n = 0
     try:
-        for frames in zip(*readers):
-            h = min(f.shape[0] for f in frames)
-            writer.append_data(np.hstack([f[:h] for f in frames]))
-            n += 1
+        writer = imageio.get_writer(
+            str(tmp), fps=fps, codec="libx264", pixelformat="yuv420p", ffmpeg_log_level="error"
+        )
+        try:
+            bar = tqdm(
+                zip(*readers),
+                total=min(frames_each) if all(frames_each) else None,
+                desc=f"side by side -> {out.name}",
+                unit="frame",
+                disable=not progress,
+                file=sys.stderr,
+            )
+            for frames in bar:
+                h = min(f.shape[0] for f in frames)
+                writer.append_data(np.hstack([f[:h] for f in frames]))
+                n += 1
+        finally:
+            writer.close()
+        tmp.replace(out)
     finally:
-        writer.close()
+        tmp.unlink(missing_ok=True)
         for r in readers:
             r.close()
     return n
+
+
+def _frame_estimate(reader) -> int | None:
+    """Frames in a video from its header (duration x fps), for the progress bar's total; None if
+    the header does not say."""
+    meta = reader.get_meta_data()
+    try:
+        return int(round(float(meta["duration"]) * float(meta["fps"])))
+    except (KeyError, TypeError, ValueError):
+        return None

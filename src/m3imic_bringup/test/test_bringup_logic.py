@@ -298,7 +298,7 @@ def test_a_user_set_ros_domain_id_is_joined_not_leased():
             ros_domain.domain_for_run({"ROS_DOMAIN_ID": bad})
 
 
-def test_side_by_side_video_stacks_the_runs_frame_by_frame(tmp_path):
+def test_side_by_side_video_stacks_the_runs_frame_by_frame(tmp_path, monkeypatch):
     imageio = pytest.importorskip("imageio.v2")
     from m3imic_bringup.report import side_by_side_video
 
@@ -316,3 +316,24 @@ def test_side_by_side_video_stacks_the_runs_frame_by_frame(tmp_path):
     assert (
         abs(int(frames[0][:, :48].mean()) - 40) < 8 and abs(int(frames[0][:, 48:].mean()) - 200) < 8
     )
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["0.mp4", "1.mp4", "all.mp4"]
+    # a video that breaks off mid-way (a decode error): the error leaves no all2.mp4 behind
+    real_reader = imageio.get_reader
+
+    class Broken:
+        def __init__(self, r):
+            self.r = r
+
+        def __iter__(self):
+            for k, f in enumerate(self.r):
+                if k == 2:
+                    raise OSError("decode error")
+                yield f
+
+        def __getattr__(self, name):
+            return getattr(self.r, name)
+
+    monkeypatch.setattr(imageio, "get_reader", lambda path: Broken(real_reader(path)))
+    with pytest.raises(OSError, match="decode error"):
+        side_by_side_video(paths, tmp_path / "all2.mp4", fps=10, progress=False)
+    assert not list(tmp_path.glob("*all2*"))

@@ -51,6 +51,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 from m3imic_core import artifact, layout, tracking_metrics
 from m3imic_train import terms
@@ -137,12 +138,17 @@ class EpisodeMetrics:
 
 
 def run_episodes(
-    env: M3imicEnv, policy, modality: str, end_at_violation: bool = False
+    env: M3imicEnv,
+    policy,
+    modality: str,
+    end_at_violation: bool = False,
+    progress: str | None = None,
 ) -> EpisodeMetrics:
     """One episode per environment from its reset point; returns per-episode metrics.
 
     ``end_at_violation``: an episode also ends at its first 45 deg orientation violation (else it runs
-    on to a termination, counted failed, so that its errors include what followed)."""
+    on to a termination, counted failed, so that its errors include what followed). ``progress``: a
+    label for a progress bar on stderr (control steps, episodes still running, ETA); None for none."""
     N = env.num_envs
     m_idx = layout.MODALITIES.index(modality)
     active = torch.ones(N, dtype=torch.bool)
@@ -156,7 +162,15 @@ def run_episodes(
         None  # (robot, reference) world pelvis xy at the first step / at each env's last active step
     )
     obs = env.get_observations()
-    with torch.inference_mode():
+    bar = tqdm(
+        total=env.max_episode_length,
+        desc=progress,
+        unit="step",
+        disable=progress is None,
+        file=sys.stderr,
+        dynamic_ncols=True,
+    )
+    with bar, torch.inference_mode():
         for _ in range(env.max_episode_length):
             action = policy(obs[OBS_GROUP[modality]], obs["proprio"], m_idx)
             obs, _, dones, extras = env.step(action)
@@ -196,6 +210,8 @@ def run_episodes(
             active &= ~dones
             if end_at_violation:
                 active &= ~env.last_orientation_violation
+            bar.update()
+            bar.set_postfix(running=int(active.sum()), refresh=False)
             if not active.any():
                 break
     n = steps.clamp_min(1)
@@ -251,8 +267,10 @@ def evaluate(
     starts: str = "even",
     success: str = "strict",
     from_rest: bool = False,
+    progress: bool = False,
 ) -> dict:
-    """Metrics[split][modality] for an artifact; artifact metadata is validated first."""
+    """Metrics[split][modality] for an artifact; artifact metadata is validated first.
+    ``progress``: a bar per split and modality on stderr."""
     if starts not in STARTS:
         raise ValueError(f"starts must be one of {STARTS}, got {starts!r}")
     if success not in SUCCESS:
@@ -292,7 +310,13 @@ def evaluate(
                         else random_segments(lib.num_segments, num_envs, seed)
                     )
                     env.reset_at_segments(seg, from_rest=from_rest)
-                m = run_episodes(env, policy, modality, end_at_violation=success == "paper")
+                m = run_episodes(
+                    env,
+                    policy,
+                    modality,
+                    end_at_violation=success == "paper",
+                    progress=f"{split}/{modality} ({lib.num_clips} clips)" if progress else None,
+                )
             finally:
                 env.close()
             results["splits"][split][modality] = {
@@ -440,6 +464,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--out", default="outputs/eval", help="folder for eval.md, eval.json, error.png"
     )
+    ap.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
     mods = [m for m in a.modalities.split(",") if m]
@@ -462,6 +487,7 @@ def main(argv: list[str] | None = None) -> int:
             starts=a.starts,
             success=a.success,
             from_rest=a.from_rest,
+            progress=not a.quiet,
         )
     except (artifact.ArtifactError, ValueError, FileNotFoundError) as e:
         print(f"m3imic-eval: {e}", file=sys.stderr)

@@ -19,7 +19,7 @@ def tiny(tmp_path_factory):
     return make_tiny_dataset(tmp_path_factory.mktemp("ds"), frames=150)
 
 
-def test_eval_writes_overall_and_per_clip_results(tiny, tmp_path):
+def test_eval_writes_overall_and_per_clip_results(tiny, tmp_path, capsys):
     out = tmp_path / "eval"
     rc = evaluate.main(
         [
@@ -37,6 +37,10 @@ def test_eval_writes_overall_and_per_clip_results(tiny, tmp_path):
         ]
     )
     assert rc == 0
+    err = capsys.readouterr().err  # a progress bar per split and modality
+    for row in ("train/robot (1 clips)", "train/ee", "test/robot", "test/ee"):
+        assert row in err
+    assert "running=" in err and "step" in err
     res = json.loads((out / "eval.json").read_text())
     for split, clip in (("train", "tiny_0"), ("test", "tiny_1")):
         per = res["splits"][split]
