@@ -450,16 +450,17 @@ class StackRun:
 
     def run_to_end(self, timeout: float = 600.0) -> bool:
         """Spin until the recorder has every frame (or ``timeout`` s wall); True if complete."""
-        last_log = time.monotonic()
+        t0 = last_log = time.monotonic()
 
         def progress() -> bool:
             nonlocal last_log
             if time.monotonic() - last_log > 10.0:
                 last_log = time.monotonic()
                 st = self.monitor.policy_status.state if self.monitor.policy_status else "?"
+                done = self.recorder.frames[-1] if self.recorder.frames else 0
                 self.log(
-                    f"[stack] clip frame {self.recorder.frames[-1] if self.recorder.frames else 0}"
-                    f"/{self.recorder.last_frame}, policy {st}"
+                    f"[stack] clip frame {done}/{self.recorder.last_frame}, policy {st}, "
+                    f"{eta_text(done, self.recorder.last_frame, last_log - t0)}"
                 )
             return self.recorder.done
 
@@ -553,3 +554,11 @@ class StackRun:
             for f in range(self.recorder.last_frame)
             if kinds.get(f) != "TRACKING"
         ]
+
+
+def eta_text(done: int, total: int, elapsed_s: float) -> str:
+    """``"ETA 1m05s"`` from the rate so far (``"ETA ?"`` before the first frame)."""
+    if done <= 0 or elapsed_s <= 0.0:
+        return "ETA ?"
+    left = max(total - done, 0) * elapsed_s / done
+    return f"ETA {int(left // 60)}m{int(left % 60):02d}s"

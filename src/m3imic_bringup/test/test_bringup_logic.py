@@ -337,3 +337,12 @@ def test_side_by_side_video_stacks_the_runs_frame_by_frame(tmp_path, monkeypatch
     with pytest.raises(OSError, match="decode error"):
         side_by_side_video(paths, tmp_path / "all2.mp4", fps=10, progress=False)
     assert not list(tmp_path.glob("*all2*"))
+
+
+def test_run_progress_eta_comes_from_the_rate_so_far():
+    from m3imic_bringup.stack import eta_text
+
+    assert eta_text(0, 400, 12.0) == "ETA ?"
+    assert eta_text(100, 400, 20.0) == "ETA 1m00s"  # 300 frames left at 5 frames/s
+    assert eta_text(399, 400, 399.0) == "ETA 0m01s"
+    assert eta_text(450, 400, 10.0) == "ETA 0m00s"
