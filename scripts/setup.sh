@@ -194,6 +194,30 @@ else
   log "venv ready in $((SECONDS - T0)) s"
 fi
 
+# ------------------------------------------------------------- browser ----
+# The browser-view test (tests/test_viewer_browser.py) drives Debian's chromium; it skips, with the
+# reason printed, where there is none. Installed here when apt-get can (root or password-less sudo);
+# never fatal. M3IMIC_BROWSER=skip leaves it out.
+optional_browser() {
+  [[ "${M3IMIC_BROWSER:-auto}" != skip ]] || return 0
+  if command -v chromium >/dev/null || command -v chromium-browser >/dev/null; then return 0; fi
+  local sudo=""
+  if [[ "$(id -u)" != 0 ]]; then
+    sudo -n true 2>/dev/null || { log "no chromium and no root: the browser-view test will skip"; return 0; }
+    sudo="sudo -n"
+  fi
+  command -v apt-get >/dev/null || { log "no chromium and no apt-get: the browser-view test will skip"; return 0; }
+  log "installing Debian's chromium for the browser-view test (apt-get; M3IMIC_BROWSER=skip to leave it out)"
+  local apt=(env DEBIAN_FRONTEND=noninteractive timeout 900 $sudo apt-get -qq)
+  if "${apt[@]}" install -y --no-install-recommends chromium >/dev/null 2>&1 \
+    || { "${apt[@]}" update >/dev/null 2>&1 && "${apt[@]}" install -y --no-install-recommends chromium >/dev/null 2>&1; }; then
+    log "chromium installed: $(command -v chromium)"
+  else
+    log "could not install chromium with apt-get: the browser-view test will skip"
+  fi
+}
+optional_browser
+
 [[ $BUILD == 1 ]] || exit 0
 
 # --------------------------------------------------------------- build ----
