@@ -1,4 +1,4 @@
-"""bag_record as a process: every topic of a small graph lands in the bag, counted and decodable."""
+"""bag_record as a process: every topic of a small graph lands in the bag, counted and decodable (with\nrosbags, and from the file's own schemas with the reader Foxglove's team maintains)."""
 
 import time
 
@@ -50,6 +50,22 @@ def test_bag_record_writes_every_topic_and_closes_on_sigint(ros_graph, start_nod
     assert first.header.stamp.sec == 0 and list(first.joint_names) == list(robot.JOINT_NAMES)
     np.testing.assert_allclose(cmds[7][2].position, robot.DEFAULT_JOINT_POS + 0.007)
     assert "bag written" in rec.log_text()
+
+    # What Foxglove does with the file: decode every message from the schemas inside it alone, with the
+    # Foxglove team's own reader (mcap + mcap-ros2-support), independent of rosbags and of the workspace.
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    counts: dict[str, int] = {}
+    with open(bag / "bag.mcap", "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for schema, channel, _, decoded in reader.iter_decoded_messages():
+            assert schema.encoding == "ros2msg" and channel.message_encoding == "cdr"
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/joint_command" and decoded.header.stamp.sec == 7:
+                np.testing.assert_allclose(decoded.position, robot.DEFAULT_JOINT_POS + 0.007)
+                assert list(decoded.joint_names) == list(robot.JOINT_NAMES)
+    assert counts == {t: c for t, (_, c) in summary.topics.items() if c}
 
 
 def test_bag_record_refuses_an_existing_folder(start_node, tmp_path):
