@@ -76,6 +76,7 @@ CATEGORIES = (
     ("g1moves_dance", "dance (G1-moves)"),
     ("g1moves_karate", "karate (G1-moves)"),
     ("bandai_", "human capture (Bandai BVH)"),
+    ("user_", "user motion (m3imic-data build --from)"),
 )
 
 
@@ -286,7 +287,9 @@ def evaluate(
         "splits": {},
     }
     for split in splits:
-        lib = MotionLibrary.from_folder(dataset, split=split, names=clips or None)
+        lib = MotionLibrary.from_folder(
+            dataset, split=None if split == "all" else split, names=clips or None
+        )
         results["splits"][split] = {"clips": lib.num_clips, "per_clip": {}}
         for modality in modalities:
             cfg = (base_cfg or EnvConfig()).evaluation()
@@ -433,7 +436,12 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="m3imic-eval", description=__doc__.split("\n")[0])
     ap.add_argument("policy", help="exported artifact (m3imic-export)")
     ap.add_argument("--dataset", default="data/m3imic_dataset")
-    ap.add_argument("--splits", default="train,test")
+    ap.add_argument(
+        "--splits",
+        default="train,test",
+        help="comma-separated: train, test, all (every clip, e.g. a folder built with "
+        "`m3imic-data build --from`)",
+    )
     ap.add_argument("--modalities", default=",".join(layout.MODALITIES))
     ap.add_argument(
         "--clips",

@@ -181,3 +181,62 @@ def test_a_missing_or_empty_source_folder_is_an_error_naming_it(tmp_path, capsys
         err = capsys.readouterr().err
         assert words in err and str(shared) in err
         assert not out.exists()  # nothing half-written
+
+
+def test_a_users_own_folder_builds_and_evaluates(tmp_path, capsys):
+    """`m3imic-data build --from FOLDER` takes a user's G1 CSV / npz files (BVH too), reports a bad
+    file with its reason, and `m3imic-eval --splits all` evaluates the result as 'user motion'."""
+    import shutil
+
+    from m3imic_core import artifact
+    from m3imic_train import evaluate
+    from m3imic_train.data import cli
+
+    src = motion.load_npz(motion.default_clip_path())
+    folder = tmp_path / "my_motion"
+    (folder / "walks").mkdir(parents=True)
+    rows = np.concatenate([src.root_pos, rot.wxyz_to_xyzw(src.root_quat), src.joint_pos], axis=1)[
+        :120
+    ]
+    np.savetxt(folder / "walks" / "walk.csv", rows, delimiter=",", fmt="%.6f")
+    shutil.copy(motion.default_clip_path(), folder / "loop.npz")
+    (folder / "broken.csv").write_text("1,2,3\n4,5,6\n")
+    (folder / "notes.txt").write_text("not motion\n")
+
+    out = tmp_path / "ds"
+    args = ["build", "--from", str(folder), "--out", str(out), "--workers", "1", "--quiet"]
+    assert cli.main(args) == 2  # CSV files and no rate for them
+    err = capsys.readouterr().err
+    assert "--csv-fps" in err and str(folder) in err and not out.exists()
+
+    assert cli.main(args + ["--csv-fps", str(src.fps)]) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    assert sorted(e["id"] for e in m["clips"]) == ["user_loop", "user_walks_walk"]
+    assert {e["source"] for e in m["clips"]} == {"user"}
+    (bad,) = m["failed"]
+    assert bad["path"].endswith("broken.csv") and "3 columns, expected 36" in bad["reason"]
+    walk = next(e for e in m["clips"] if e["id"] == "user_walks_walk")
+    assert walk["source_frames"] == 120 and walk["source_fps"] == pytest.approx(src.fps)
+
+    res_dir = tmp_path / "eval"
+    rc = evaluate.main(
+        [
+            str(artifact.default_artifact_path()),
+            "--dataset",
+            str(out),
+            "--splits",
+            "all",
+            "--modalities",
+            "robot",
+            "--num-envs",
+            "4",
+            "--quiet",
+            "--out",
+            str(res_dir),
+        ]
+    )
+    assert rc == 0
+    res = json.loads((res_dir / "eval.json").read_text())
+    per = res["splits"]["all"]
+    assert per["clips"] == 2 and per["robot"]["episodes"] == 4
+    assert list(per["per_category"]["robot"]) == ["user motion (m3imic-data build --from)"]
