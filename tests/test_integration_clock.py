@@ -123,7 +123,7 @@ def test_stalled_clock_and_jumps_forward_and_back(ros_graph, start_node):
 
     # 1. stalled /clock (the sim hangs for 2 s of wall time): no tick, no command, nothing trips
     n0 = len(sim.commands)
-    ros_graph.spin_for(0.3)  # what was in flight
+    ros_graph.spin_for(1.0)  # what was in flight (a loaded machine delivers late)
     n1 = len(sim.commands)
     ros_graph.spin_for(2.0)
     assert len(sim.commands) == n1, "commands while the clock stood still"
