@@ -401,13 +401,17 @@ class TickScheduler:
                     f"reference thread: {type(e).__name__}: {e}", throttle_duration_sec=1.0
                 )
 
+    def stop(self, timeout: float = 1.0) -> None:
+        """Stop the reference worker once it has handled what is queued (at most ``timeout`` s)."""
+        if self._ref_worker is not None:
+            self._ref_queue.put(None)
+            self._ref_worker.join(timeout=timeout)
+            self._ref_worker = None
+
     def shutdown(self, timing_log: str = "") -> None:
         """Stop the worker, leave the robot damped rather than holding the last target, and write
         the timing log."""
-        if self._ref_worker is not None:
-            self._ref_queue.put(None)
-            self._ref_worker.join(timeout=1.0)
-            self._ref_worker = None
+        self.stop()
         ctl = self.ctl
         if ctl.sm.state is not State.WAIT:
             try:
