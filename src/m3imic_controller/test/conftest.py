@@ -26,7 +26,7 @@ except ImportError:
 
 @pytest.fixture(scope="session")
 def artifact_path(tmp_path_factory) -> Path:
-    """A random-weights policy with the real interface (no trained policy exists yet)."""
+    """A random-weights policy with the real interface (tests of the node, not of a policy)."""
     from m3imic_controller.testing import make_test_artifact
 
     return make_test_artifact(

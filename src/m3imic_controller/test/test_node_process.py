@@ -2,9 +2,10 @@
 
 Each test starts the installed executables exactly as ``ros2 run`` would
 (tests/rosutil.py: own ROS_DOMAIN_ID, localhost only). The policy is a
-random-weights artifact with the real interface (no trained policy exists
-yet); the sim holds the base (``hold_base``) so that the untrained policy
-cannot make the robot fall, and runs in lockstep for speed and determinism.
+random-weights artifact with the real interface (the tests check the node,
+not a policy's skill); the sim holds the base (``hold_base``) so that the
+untrained policy cannot make the robot fall, and runs in lockstep for speed
+and determinism.
 """
 
 from __future__ import annotations
@@ -332,20 +333,18 @@ def test_states_tracking_stale_estop_and_malformed_references(
     rig.wait_state("RAMP", 5.0)
 
 
-@pytest.mark.parametrize("executor", ["single_threaded", "events"])
-def test_prewarm_runs_the_network_before_each_tracking_tick(
-    ros_graph, start_node, artifact_path, executor
-):
-    """prewarm_lead (wall clock): the robot-state callback nearest before a tick runs the network while
-    tracking; it is counted on /diagnostics, and the node tracks and commands as without it (that the
-    commands are the same bit for bit is tested ROS-free, test_controller)."""
+def test_prewarm_and_reference_guard_run_in_the_live_node(ros_graph, start_node, artifact_path):
+    """prewarm_lead and reference_guard (wall clock) are wired to the tick timer's due time: while
+    tracking, the state callback prewarms and windows that arrive just before a tick wait for it
+    (counted on /diagnostics), and the node keeps tracking with commands in limits. How often each
+    happens for which arrival times is tested with a driven clock (test_tick_scheduler)."""
     from diagnostic_msgs.msg import DiagnosticArray
 
-    def prewarms() -> int:
+    def counters() -> dict[str, int]:
         msgs = ros_graph.collect(DiagnosticArray, "/diagnostics", 1, 10.0)
         assert msgs, "no /diagnostics"
         kv = {kv.key: kv.value for kv in msgs[0].status[0].values}
-        return int(kv["prewarms"]), int(kv["prewarm_misses"])
+        return {k: int(kv[k]) for k in ("prewarms", "deferred_references")}
 
     rig = Rig(ros_graph)
     start_node(
@@ -358,60 +357,20 @@ def test_prewarm_runs_the_network_before_each_tracking_tick(
             "auto_enable": True,
             "reference_timeout": 0.5,
             "state_timeout": 1.0,
-            "prewarm_lead": 0.012,
-            "executor": executor,
-        },
-    )  # (the rig's state comes at 100 Hz: a 1-12 ms window holds one message every period)
-    rig.wait_state("STANDBY", 60.0)
-    assert prewarms() == (0, 0)  # only tracking runs the network
-    rig.modalities = {"robot"}
-    rig.wait_state("TRACKING", 10.0)
-    n0, (first, first_missed) = len(rig.commands), prewarms()
-    ros_graph.spin_for(2.0)
-    now, missed = prewarms()
-    # ~100 ticks in 2 s; on a loaded machine a state message may come late, and that period goes unwarmed
-    assert now >= first + 50, (now - first, missed - first_missed)
-    assert missed - first_missed < now - first
-    assert rig.status[-1].state == "TRACKING"
-    assert len(rig.check_commands(n0)) >= 50
-
-
-def test_reference_guard_defers_references_to_after_the_tick(ros_graph, start_node, artifact_path):
-    """reference_guard (wall clock): a reference that arrives less than the guard before a tick is
-    handled once that tick's command is out. With a guard of 19 ms of the 20 ms period nearly every
-    window waits for a tick: they are counted on /diagnostics, none is lost (the node keeps tracking on
-    them and never falls back to STANDBY), and the commands stay finite and within the limits."""
-    from diagnostic_msgs.msg import DiagnosticArray
-
-    def deferred() -> int:
-        msgs = ros_graph.collect(DiagnosticArray, "/diagnostics", 1, 10.0)
-        assert msgs, "no /diagnostics"
-        return int({kv.key: kv.value for kv in msgs[0].status[0].values}["deferred_references"])
-
-    rig = Rig(ros_graph)
-    start_node(
-        PKG,
-        EXE,
-        parameters={
-            "policy": str(artifact_path),
-            "modality": "robot",
-            "ramp_duration": 0.2,
-            "auto_enable": True,
-            "reference_timeout": 0.1,
-            "state_timeout": 1.0,
             "encode_on_arrival": True,
-            "reference_guard": 0.019,
+            "prewarm_lead": 0.012,  # the rig's 100 Hz state: one message in every window
+            "reference_guard": 0.019,  # of the 20 ms period: nearly every window waits
             "executor": "events",
         },
     )
     rig.wait_state("STANDBY", 60.0)
+    assert counters() == {"prewarms": 0, "deferred_references": 0}  # only tracking runs the network
     rig.modalities = {"robot"}
     rig.wait_state("TRACKING", 10.0)
-    n0, first = len(rig.commands), deferred()
-    ros_graph.spin_for(2.0)
-    assert deferred() >= first + 50  # ~100 windows in 2 s
-    assert [s.state for s in rig.status[-20:]] == ["TRACKING"] * 20
-    assert len(rig.check_commands(n0)) >= 50
+    n0 = len(rig.commands)
+    assert ros_graph.spin_until(lambda: min(counters().values()) > 0, 20.0), counters()
+    assert rig.status[-1].state == "TRACKING"
+    assert len(rig.check_commands(n0)) > 0
 
 
 @pytest.mark.parametrize(
@@ -548,11 +507,11 @@ def test_estop_survives_a_restart_of_the_node(ros_graph, start_node, artifact_pa
 
 
 def test_lockstep_holds_ticks_for_a_lagging_reference(ros_graph, start_node, artifact_path):
-    """lockstep_reference_wait: a reference that falls behind the lockstep clock holds the loop
-    (no command, so the sim waits) instead of sending the policy to STANDBY; each held tick is bounded
-    by the wait, and once the reference is stale (reference_timeout) no tick waits any more."""
+    """lockstep_reference_wait, wired: a reference that falls behind the lockstep clock holds the loop
+    (no command, so the sim waits) instead of sending the policy to STANDBY; the reference releases the
+    held tick, and without one the wall-clock wait does (then STANDBY once it is stale). Which ticks
+    hold, and for how long, is tested with a driven clock (test_tick_scheduler)."""
     import re
-    import time
 
     rosutil.require_workspace(("m3imic_msgs", "m3imic_controller", "m3imic_sim"))
     rig = Rig(ros_graph, sim_time=True)
@@ -566,7 +525,7 @@ def test_lockstep_holds_ticks_for_a_lagging_reference(ros_graph, start_node, art
             "blend_duration": 0.0,
             "use_sim_time": True,
             "auto_enable": True,
-            "lockstep_reference_wait": 2.0,
+            "lockstep_reference_wait": 1.0,
             "reference_timeout": 0.06,
         },
     )
@@ -604,14 +563,12 @@ def test_lockstep_holds_ticks_for_a_lagging_reference(ros_graph, start_node, art
     assert rig.status[-1].state == "TRACKING"
     rig.check_commands()
 
-    # a reference that never comes back: every tick while it is still fresh (ages 0.02, 0.04 and maybe
-    # 0.06 s against reference_timeout 0.06 s) is held for the 2 s wait, then the staleness rule -> STANDBY
+    # a reference that never comes back: the held ticks run out on the wall-clock wait, then the
+    # staleness rule -> STANDBY
     rig.modalities = set()
-    t0 = time.monotonic()
     rig.wait_state("STANDBY", 30.0)
-    assert time.monotonic() - t0 >= 3.5, "fewer than two bounded holds before STANDBY"
     ran_out = re.search(r"(\d+) ran out", rig.status[-1].message)
-    assert ran_out and int(ran_out.group(1)) >= 2, rig.status[-1].message
+    assert ran_out and int(ran_out.group(1)) >= 1, rig.status[-1].message
     n = len(rig.commands)
     assert ros_graph.spin_until(lambda: len(rig.commands) >= n + 20, 10.0), (
         "STANDBY on a stale reference still holds"
