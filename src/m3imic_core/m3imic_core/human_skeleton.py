@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from m3imic_core import layout
+from m3imic_core import layout, robot
 from m3imic_core import rotations as rot
 
 #: the 22 joints: the pelvis (root) and layout.SMPLX_BODY_JOINTS
@@ -58,6 +58,9 @@ REST_OFFSETS = np.array([_REST[j] for j in JOINTS], dtype=np.float64)
 REST_PELVIS_HEIGHT = float(
     -(REST_OFFSETS[1, 1] + REST_OFFSETS[4, 1] + REST_OFFSETS[7, 1] + REST_OFFSETS[10, 1])
 )
+
+#: bone scale that gives the rest skeleton the G1's standing pelvis height (drawn over the robot)
+SCALE_TO_G1 = robot.DEFAULT_ROOT_HEIGHT / REST_PELVIS_HEIGHT
 
 #: (parent, child) index pairs, one per bone
 BONES: tuple[tuple[int, int], ...] = tuple((p, j) for j, p in enumerate(PARENTS) if p >= 0)

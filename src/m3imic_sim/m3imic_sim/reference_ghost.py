@@ -40,8 +40,6 @@ AXIS_LENGTH = 0.16  # m
 AXIS_WIDTH = 0.01  # m
 BONE_RADIUS = 0.025  # m
 SKELETON_RGBA = (1.0, 0.55, 0.15, 0.6)
-#: the skeleton drawn at the G1's size: its standing pelvis height over the rest skeleton's
-HUMAN_SCALE = robot.DEFAULT_ROOT_HEIGHT / human_skeleton.REST_PELVIS_HEIGHT
 
 
 class ReferenceGhost:
@@ -208,7 +206,9 @@ class ReferenceGhost:
         if self._human is None:
             return np.empty((0, 3))
         aa, r = self._human
-        return human_skeleton.joint_positions(aa, r, np.asarray(pelvis_pos), scale=HUMAN_SCALE)
+        return human_skeleton.joint_positions(
+            aa, r, np.asarray(pelvis_pos), scale=human_skeleton.SCALE_TO_G1
+        )
 
     def ee_world(self, pelvis_pos: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """(world position, 3x3 rotation) of each end-effector target, placed at the robot's pelvis."""

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from m3imic_core import robot
+from m3imic_core import human_skeleton, robot
 from m3imic_core import rotations as rot
 from m3imic_core.kinematic_pose import KinematicG1, PoseError, qpos_from
 
@@ -78,6 +78,7 @@ class ViewState:
     reference: str = ""  # "robot" | "ee" | "human" | ""
     reference_clip_time: float | None = None
     ee: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # local pos, quat, root quat
+    human: tuple[np.ndarray, np.ndarray] | None = None  # SMPL-X body pose (21, 3), root wxyz
     policy: dict = field(default_factory=dict)
     sim: dict = field(default_factory=dict)
     rejected: int = 0
@@ -96,7 +97,8 @@ class ViewState:
         self.base = (q[0:3].copy(), q[3:7].copy())
         self.base_seen = True
         self.robot_version += 1
-        self.reference_version += self.reference == "ee"  # the targets sit at the pelvis
+        # the targets and the stick figure sit at the pelvis
+        self.reference_version += self.reference in ("ee", "human")
 
     def set_joints(self, names: Sequence[str], positions: Sequence[float]) -> None:
         """A joint state (any order, any subset of the G1's joints); raises PoseError if unusable."""
@@ -126,10 +128,20 @@ class ViewState:
         self.reference, self.reference_clip_time = "ee", clip_time
         self.reference_version += 1
 
-    def set_human_reference(self, clip_time: float | None = None) -> None:
-        if self.reference != "human":
-            self.reference_version += 1
+    def set_human_reference(
+        self, body_pose, root_quat_wxyz, clip_time: float | None = None
+    ) -> None:
+        """Frame 0 of a human reference: (21, 3) SMPL-X axis-angles and the root's wxyz (Z-up world);
+        raises PoseError (state unchanged) if it cannot be posed."""
+        aa = np.asarray(body_pose, float)
+        r = np.asarray(root_quat_wxyz, float)
+        try:
+            human_skeleton.joint_positions(aa, r)
+        except human_skeleton.SkeletonError as e:
+            raise PoseError(str(e)) from e
+        self.human = (aa, r / np.linalg.norm(r))
         self.reference, self.reference_clip_time, self.ee = "human", clip_time, None
+        self.reference_version += 1
 
     # -------------------------------------------------------------- output
     def robot_pose(self) -> Pose:
@@ -151,6 +163,21 @@ class ViewState:
         p, q, r = self.ee
         rr = np.broadcast_to(r, q.shape)
         return rot.quat_apply(rr, p) + self.base[0], rot.quat_mul(rr, q)
+
+    def human_skeleton(self) -> np.ndarray | None:
+        """(bones, 2, 3) world segments of the human reference's stick figure, standing at the
+        robot's pelvis at the G1's size (m3imic_core.human_skeleton); None without one."""
+        if self.reference != "human" or self.human is None:
+            return None
+        aa, r = self.human
+        joints = human_skeleton.joint_positions(aa, r, self.base[0], human_skeleton.SCALE_TO_G1)
+        return np.stack(
+            [
+                joints[[p for p, _ in human_skeleton.BONES]],
+                joints[[c for _, c in human_skeleton.BONES]],
+            ],
+            axis=1,
+        )
 
     def tracking_error_mm(self) -> float | None:
         """E_mpkpe of the robot against the robot-modality ghost (the evaluation's definition)."""

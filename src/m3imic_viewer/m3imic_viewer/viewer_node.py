@@ -224,7 +224,18 @@ class ViewerNode(Node):
         self.gate.offer()
 
     def _on_human_ref(self, msg: HumanPoseReference) -> None:
-        self.state.set_human_reference(msg.frame_index / robot.MOTION_FPS)
+        if not msg.frames:
+            return self._drop("/reference/human", "no frames")
+        f = msg.frames[0]
+        try:
+            self.state.set_human_reference(
+                [_xyz(v) for v in f.body_pose],
+                _wxyz(f.root_orientation),
+                msg.frame_index / robot.MOTION_FPS,
+            )
+        except (PoseError, ValueError) as e:
+            return self._drop("/reference/human", str(e))
+        self.gate.offer()
 
     def _on_policy(self, msg: PolicyStatus) -> None:
         self.state.policy = _fields(
@@ -265,6 +276,7 @@ class ViewerNode(Node):
                 if ghost is not None:
                     self.scene.set_pose("ghost", ghost)
                 self.scene.set_targets(st.ee_targets())
+                self.scene.set_skeleton(st.human_skeleton())
 
     def _follow(self, pelvis: np.ndarray) -> None:
         """Every browser's camera moves with the robot (at most 10 times a second)."""

@@ -5,7 +5,8 @@ holding that body's visual meshes in the body frame
 (:meth:`m3imic_core.kinematic_pose.KinematicG1.visual_meshes`); a frame
 update is one pose per body, whatever the mesh size. The ghost is the same
 meshes, light blue and translucent, hidden while there is no robot
-reference. End-effector targets are five axis frames.
+reference. End-effector targets are five axis frames; a human reference is an orange stick figure
+(line segments, re-sent when it moves: 21 bones).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from .view_state import Pose
 GHOST_COLOR = (70, 140, 255)
 GHOST_OPACITY = 0.4
 EE_TARGETS = 5
+SKELETON_COLOR = (255, 140, 40)
 
 
 class RobotScene:
@@ -50,6 +52,17 @@ class RobotScene:
         ]
         self._ghost_visible = True
         self.set_ghost_visible(False)
+        self._skeleton = None  # the scene node of the human reference's stick figure
+
+    def set_skeleton(self, segments: np.ndarray | None) -> None:
+        """The human reference's bones, (bones, 2, 3) world points; None hides it."""
+        if segments is None:
+            if self._skeleton is not None:
+                self._skeleton.visible = False
+            return
+        self._skeleton = self.server.scene.add_line_segments(
+            "/human_skeleton", np.asarray(segments, np.float32), SKELETON_COLOR, line_width=5.0
+        )
 
     def set_pose(self, root: str, pose: Pose) -> None:
         frames = self.frames[root]

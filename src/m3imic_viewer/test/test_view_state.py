@@ -135,3 +135,27 @@ def test_follow_camera_keeps_the_offset_and_tracks_the_pelvis():
     pos, look = follow_camera([2.0, -2.0, 1.5], [0.0, 0.0, 0.7], [3.0, 1.0, 0.75])
     np.testing.assert_allclose(look, [3.0, 1.0, FOLLOW_HEIGHT])
     np.testing.assert_allclose(pos - look, [2.0, -2.0, 0.8])
+
+
+def test_human_reference_is_a_stick_figure_at_the_robot_pelvis():
+    from m3imic_core import human_skeleton
+    from m3imic_core import rotations as rot
+
+    st = ViewState()
+    assert st.human_skeleton() is None
+    st.set_base([2.0, 1.0, 0.8], [1, 0, 0, 0])
+    upright = rot.matrix_to_quat(np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]]))  # facing +x
+    v0 = st.reference_version
+    st.set_human_reference(np.zeros((21, 3)), upright, 1.0)
+    seg = st.human_skeleton()
+    assert seg.shape == (len(human_skeleton.BONES), 2, 3) and st.reference_version == v0 + 1
+    np.testing.assert_allclose(seg[0, 0], [2.0, 1.0, 0.8])  # the first bone starts at the pelvis
+    assert seg[:, :, 2].min() == pytest.approx(0.8 - robot.DEFAULT_ROOT_HEIGHT)  # feet on the floor
+    st.set_base([3.0, 1.0, 0.8], [1, 0, 0, 0])  # it follows the robot, like the ee targets
+    assert st.reference_version == v0 + 2
+    np.testing.assert_allclose(st.human_skeleton()[0, 0], [3.0, 1.0, 0.8])
+    with pytest.raises(PoseError, match="non-finite"):
+        st.set_human_reference(np.full((21, 3), np.nan), upright)
+    assert st.human is not None and np.all(np.isfinite(st.human[0]))  # the last good one is kept
+    st.set_robot_reference([0, 0, 0.8], [1, 0, 0, 0], [], [])
+    assert st.human_skeleton() is None  # another modality's reference replaces it
