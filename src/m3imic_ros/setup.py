@@ -1,0 +1,3 @@
+from setuptools import setup
+
+setup()  # metadata, packages and data files: setup.cfg
