@@ -67,14 +67,15 @@ def replay(modality: str, duration: float, prio: int = 0) -> None:
     if prio > 0:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
     import rclpy
+    from m3imic_ros.references import MESSAGE_TYPES, SMPLX_CANONICAL_TO_ZUP
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
 
     from m3imic_controller import testing
-    from m3imic_controller.reference_inputs import SMPLX_CANONICAL_TO_ZUP
     from m3imic_controller.safety import RobotKinematics
     from m3imic_core import layout, motion, robot
     from m3imic_core import rotations as rot
+    from m3imic_ros import convert
 
     clip = motion.load_clip(motion.default_clip_path()).resample(robot.MOTION_FPS)
     T = clip.num_frames
@@ -93,15 +94,7 @@ def replay(modality: str, duration: float, prio: int = 0) -> None:
     best_effort = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
     pub_js = node.create_publisher(JointState, "/joint_states", best_effort)
     pub_imu = node.create_publisher(Imu, "/imu", best_effort)
-    from m3imic_msgs.msg import EndEffectorReference, HumanPoseReference, RobotReference
-
-    pub_ref = node.create_publisher(
-        {"robot": RobotReference, "human": HumanPoseReference, "ee": EndEffectorReference}[
-            modality
-        ],
-        f"/reference/{modality}",
-        1,
-    )
+    pub_ref = node.create_publisher(MESSAGE_TYPES[modality], f"/reference/{modality}", 1)
     t0 = time.monotonic()
     k = {"n": 0}
     offs = np.asarray(layout.WINDOW_OFFSETS)
@@ -120,8 +113,7 @@ def replay(modality: str, duration: float, prio: int = 0) -> None:
         pub_js.publish(js)
         imu = Imu()
         imu.header.stamp = js.header.stamp
-        x, y, z, w = rot.wxyz_to_xyzw(clip.root_quat[f])
-        imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = x, y, z, w
+        convert.set_quat(imu.orientation, clip.root_quat[f])
         imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (
             float(v) for v in gyro[f]
         )
@@ -130,7 +122,7 @@ def replay(modality: str, duration: float, prio: int = 0) -> None:
     def on_ref() -> None:
         f = frame()
         idx = np.minimum(f + offs, T - 1)
-        now = node.get_clock().now().nanoseconds * 1e-9
+        now = convert.clock_seconds(node)
         if modality == "robot":
             msg = testing.robot_reference_msg(
                 now, clip.joint_pos[idx], clip.root_quat[idx], frame_index=f
@@ -210,6 +202,7 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
 
     if prio > 0:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    from m3imic_ros.convert import clock_seconds
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
 
@@ -231,7 +224,7 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
         sched.append(counters.sample())
         t = time.perf_counter()
         walls.append(t)
-        stamps.append(node.get_clock().now().nanoseconds * 1e-9)
+        stamps.append(clock_seconds(node))
         computes.append(time.perf_counter() - t)
 
     node.create_timer(PERIOD, tick)

@@ -26,7 +26,8 @@ def main() -> None:
     torch.set_num_threads(1)
     from m3imic_core import robot
     from m3imic_train import terms
-    from m3imic_train.env import EnvConfig, M3imicEnv
+    from m3imic_train.env import M3imicEnv
+    from m3imic_train.env_config import EnvConfig
     from m3imic_train.motion_library import MotionLibrary
 
     lib = MotionLibrary.from_folder(a.dataset, names=[a.clips])

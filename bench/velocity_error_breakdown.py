@@ -27,7 +27,8 @@ import torch
 
 from m3imic_core import artifact, robot
 from m3imic_core import tracking_metrics as tm
-from m3imic_train.env import EnvConfig, M3imicEnv
+from m3imic_train.env import M3imicEnv
+from m3imic_train.env_config import EnvConfig
 from m3imic_train.evaluate import OBS_GROUP
 from m3imic_train.motion_library import MotionLibrary
 

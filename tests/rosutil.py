@@ -1,6 +1,7 @@
 """Helpers for process-level ROS 2 tests of the M3imic workspace.
 
-What a test gets from here (pytest fixtures live in tests/conftest.py):
+What a test gets from here (the pytest fixtures built on it live in the
+repository's conftest.py, for every test folder):
 
 * an isolated ROS graph: a ROS_DOMAIN_ID that no other test process on this
   machine holds (an flock on /tmp/m3imic-ros-domain-<id>.lock, ids 1..101),
@@ -309,32 +310,3 @@ class NodeProcess:
 ros_args = _load_bringup_module("ros_args")
 param_literal = ros_args.param_literal  # a value as `-p name:=value` expects it (YAML)
 param_args = ros_args.param_args  # ["-p", "name:=value", ...]
-
-
-#: names a package's test/conftest.py takes over from tests/conftest.py
-WORKSPACE_FIXTURES = (
-    "ros_domain",
-    "ros_graph",
-    "start_node",
-    "pytest_runtest_makereport",
-    "pytest_configure",
-)
-
-
-def workspace_fixtures() -> dict:
-    """The fixtures and hooks of ``tests/conftest.py``, for a package's ``test/conftest.py``::
-
-        sys.path.insert(0, str(REPO / "tests"))
-        import rosutil
-        globals().update(rosutil.workspace_fixtures())
-
-    The file is loaded under another module name, so the workspace's and the
-    package's conftest modules do not collide; one implementation serves all.
-    """
-    import importlib.util
-
-    path = Path(__file__).resolve().parent / "conftest.py"
-    spec = importlib.util.spec_from_file_location("m3imic_workspace_conftest", path)
-    ws = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(ws)  # type: ignore[union-attr]
-    return {name: getattr(ws, name) for name in WORKSPACE_FIXTURES}

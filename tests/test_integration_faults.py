@@ -37,7 +37,9 @@ rosutil.require_workspace(
     ("m3imic_msgs", "m3imic_sim", "m3imic_reference", "m3imic_controller", "m3imic_bringup")
 )
 
-from test_msgs_readme_examples import set_fields  # noqa: E402  (the `ros2 topic pub` YAML rules)
+
+from m3imic_ros.convert import set_time  # noqa: E402
+from m3imic_ros.message_fields import set_message_fields  # noqa: E402  (`ros2 topic pub` YAML)
 
 from m3imic_bringup.stack import StackConfig, StackRun  # noqa: E402
 from m3imic_core import robot  # noqa: E402
@@ -168,7 +170,7 @@ def test_faults_reference_restart_flood_readme_examples_estop_policy_stop(
             elif kind == 2:
                 fr.positions = robot.DEFAULT_JOINT_POS[:28].tolist()
             else:
-                m.header.stamp.sec, m.header.stamp.nanosec = 0, 0
+                set_time(m.header.stamp, 0.0)  # unstamped
             m.frames = [fr]
             return m
 
@@ -199,7 +201,7 @@ def test_faults_reference_restart_flood_readme_examples_estop_policy_stop(
         before = _fresh_status(run)
         for _ in range(5):
             m = EndEffectorReference()
-            set_fields(m, ee)
+            set_message_fields(m, ee)
             m.header.stamp = node.get_clock().now().to_msg()
             pub_ee.publish(m)
             run.spin_for(0.1)
@@ -247,7 +249,7 @@ def test_faults_reference_restart_flood_readme_examples_estop_policy_stop(
         # 3b. the sim README's default-pose JointCommand is accepted (and counted) by the sim
         s0 = _fresh_status(run, "sim_status")
         msg = JointCommand()
-        set_fields(msg, _readme_pub(REPO / "src/m3imic_sim/README.md", "/joint_command"))
+        set_message_fields(msg, _readme_pub(REPO / "src/m3imic_sim/README.md", "/joint_command"))
         pub_cmd.publish(msg)
         run.spin_for(1.0)
         s1 = _fresh_status(run, "sim_status")

@@ -1,7 +1,7 @@
 """The whole stack per modality: sim node + reference node + policy node as processes, in lockstep.
 
-Each test starts the three installed executables (``tests/conftest.py``
-``start_node``: their own ROS domain, localhost only) through
+Each test starts the three installed executables (the ``start_node`` fixture of the
+repository's ``conftest.py``: their own ROS domain, localhost only) through
 ``m3imic_bringup.stack.StackRun`` — the runner of ``make demo`` — resets the
 robot to the first frame of the built-in registry walk clip, tracks 2 s of
 it with the shipped policy (``m3imic_core/policies/default.safetensors``) and scores

@@ -1,12 +1,10 @@
 """The hand-typed `ros2 topic pub` / `ros2 service call` examples of
 src/m3imic_msgs/README.md are valid YAML for their types and survive a real
 publish/receive. The YAML is applied field by field the way `ros2 topic pub`
-does (rosidl_runtime_py.set_message_fields, which the pip wheels don't ship):
-unknown fields fail, numbers are converted to the field's type.
+does (m3imic_ros.message_fields: unknown fields fail, numbers are converted
+to the field's type).
 """
 
-import array
-import importlib
 import re
 from pathlib import Path
 
@@ -16,47 +14,11 @@ import yaml
 
 rosutil.require_workspace()
 
+from m3imic_ros.message_fields import message_type, set_message_fields  # noqa: E402
+
 README = Path(__file__).resolve().parents[1] / "src" / "m3imic_msgs" / "README.md"
 PUB = re.compile(r'ros2 topic pub [^"\n]*?(/\S+) (\w+/msg/\w+) "(\{.*?\})"', re.S)
 CALL = re.compile(r'ros2 service call (/\S+) (\w+/srv/\w+) "(\{.*?\})"', re.S)
-
-
-def _type(name: str):
-    parts = name.split("/")  # pkg/msg/Type, pkg/srv/Type, or pkg/Type (nested field types)
-    pkg, kind, cls = parts if len(parts) == 3 else (parts[0], "msg", parts[1])
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), cls)
-
-
-def set_fields(msg, values: dict):
-    fields = msg.get_fields_and_field_types()
-    for key, value in values.items():
-        if key not in fields:
-            raise AttributeError(
-                f"{type(msg).__name__} has no field {key!r} (fields: {sorted(fields)})"
-            )
-        ftype = fields[key]
-        current = getattr(msg, key)
-        if isinstance(value, dict):
-            sub = type(current)()
-            set_fields(sub, value)
-            setattr(msg, key, sub)
-        elif isinstance(value, list):
-            inner = re.match(r"sequence<([^,>]+)", ftype)
-            inner = inner.group(1) if inner else ftype
-            if "/" in inner:
-                cls = _type(inner)
-                items = []
-                for v in value:
-                    item = cls()
-                    set_fields(item, v)
-                    items.append(item)
-                setattr(msg, key, items)
-            elif isinstance(current, array.array):
-                setattr(msg, key, array.array(current.typecode, value))
-            else:
-                setattr(msg, key, [type(current[0])(v) if current else v for v in value])
-        else:
-            setattr(msg, key, type(current)(value))
 
 
 def examples():
@@ -86,9 +48,9 @@ def test_readme_has_examples_for_each_reference_type():
 @pytest.mark.parametrize("index", range(len(examples()[0])))
 def test_readme_pub_example(ros_graph, index):
     topic, type_name, values = examples()[0][index]
-    msg_type = _type(type_name)
+    msg_type = message_type(type_name)
     sent = msg_type()
-    set_fields(sent, values)
+    set_message_fields(sent, values)
     for frame in getattr(sent, "frames", []):
         names = getattr(sent, "joint_names", None) or getattr(sent, "link_names", None)
         per_frame = (
@@ -127,5 +89,5 @@ def test_readme_robot_default_pose_matches_core():
 @pytest.mark.parametrize("index", range(len(examples()[1])))
 def test_readme_service_example(index):
     _, type_name, values = examples()[1][index]
-    req = _type(type_name).Request()
-    set_fields(req, values)
+    req = message_type(type_name).Request()
+    set_message_fields(req, values)

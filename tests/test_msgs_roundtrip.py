@@ -19,40 +19,13 @@ from geometry_msgs.msg import Point, Pose, Quaternion, Vector3  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from std_msgs.msg import Header  # noqa: E402
 
+from m3imic_core import layout, robot  # noqa: E402
 from m3imic_msgs import msg as M  # noqa: E402
 from m3imic_msgs import srv as S  # noqa: E402
 
-JOINTS = [f"joint_{i}" for i in range(29)]
-SMPLX_BODY = [
-    "left_hip",
-    "right_hip",
-    "spine1",
-    "left_knee",
-    "right_knee",
-    "spine2",
-    "left_ankle",
-    "right_ankle",
-    "spine3",
-    "left_foot",
-    "right_foot",
-    "neck",
-    "left_collar",
-    "right_collar",
-    "head",
-    "left_shoulder",
-    "right_shoulder",
-    "left_elbow",
-    "right_elbow",
-    "left_wrist",
-    "right_wrist",
-]
-EE_LINKS = [
-    "torso_link",
-    "left_wrist_roll_link",
-    "right_wrist_roll_link",
-    "left_ankle_pitch_link",
-    "right_ankle_pitch_link",
-]
+JOINTS = list(robot.JOINT_NAMES)
+SMPLX_BODY = list(layout.SMPLX_BODY_JOINTS)
+EE_LINKS = list(robot.END_EFFECTOR_BODIES)
 
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE, history=HistoryPolicy.KEEP_LAST)
 
@@ -75,7 +48,7 @@ def pose(k):
 def robot_reference():
     frames = [
         M.RobotJointFrame(
-            positions=[0.01 * (i + 30 * f) - 0.3 for i in range(29)], root_pose=pose(f)
+            positions=[0.01 * (i + 30 * f) - 0.3 for i in range(len(JOINTS))], root_pose=pose(f)
         )
         for f in range(10)
     ]
@@ -87,7 +60,9 @@ def robot_reference():
 def human_reference():
     frames = [
         M.HumanPoseFrame(
-            body_pose=[Vector3(x=0.01 * j, y=-0.02 * j + f, z=1e-9 * j) for j in range(21)],
+            body_pose=[
+                Vector3(x=0.01 * j, y=-0.02 * j + f, z=1e-9 * j) for j in range(len(SMPLX_BODY))
+            ],
             root_orientation=quat(math.pi / 2, (1.0, 0.0, 0.0)),
         )
         for f in range(3)
@@ -100,7 +75,7 @@ def human_reference():
 def ee_reference():
     frames = [
         M.EndEffectorFrame(
-            poses=[pose(j + 5 * f) for j in range(5)], root_orientation=quat(-0.3 * f)
+            poses=[pose(j + 5 * f) for j in range(len(EE_LINKS))], root_orientation=quat(-0.3 * f)
         )
         for f in range(1)
     ]  # a single frame is a valid window
@@ -110,7 +85,7 @@ def ee_reference():
 
 
 def joint_command():
-    n = 29
+    n = len(JOINTS)
     return M.JointCommand(
         header=header(4),
         joint_names=JOINTS,
@@ -170,22 +145,7 @@ def reference_status():
 
 
 def body_poses():
-    names = [
-        "pelvis",
-        "left_hip_roll_link",
-        "right_hip_roll_link",
-        "left_knee_link",
-        "right_knee_link",
-        "left_ankle_roll_link",
-        "right_ankle_roll_link",
-        "torso_link",
-        "left_shoulder_roll_link",
-        "right_shoulder_roll_link",
-        "left_elbow_link",
-        "right_elbow_link",
-        "left_wrist_yaw_link",
-        "right_wrist_yaw_link",
-    ]
+    names = list(robot.TRACKED_BODIES)
     return M.BodyPoses(
         header=header(8), body_names=names, poses=[pose(k) for k in range(len(names))]
     )
@@ -269,7 +229,7 @@ def test_field_values_spot_check(graph):
         assert rec.frame_dt == 0.04
         assert list(rec.joint_names) == JOINTS
         assert len(rec.frames) == 10
-        assert list(rec.frames[9].positions) == [0.01 * (i + 270) - 0.3 for i in range(29)]
+        assert list(rec.frames[9].positions) == [0.01 * (i + 270) - 0.3 for i in range(len(JOINTS))]
         assert rec.frames[4].root_pose.orientation.z == pytest.approx(math.sin(0.2), abs=0)
         assert rec.header.stamp.nanosec == 123456789 and rec.header.frame_id == "world_1"
     finally:

@@ -9,9 +9,9 @@
 
   <exec_depend>m3imic_core</exec_depend>
   <exec_depend>m3imic_msgs</exec_depend>
+  <exec_depend>m3imic_ros</exec_depend>
   <exec_depend>unitree_hg</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

@@ -9,6 +9,7 @@
 
   <exec_depend>m3imic_core</exec_depend>
   <exec_depend>m3imic_msgs</exec_depend>
+  <exec_depend>m3imic_ros</exec_depend>
   <exec_depend>m3imic_sim</exec_depend>
   <exec_depend>m3imic_bridge</exec_depend>
   <exec_depend>m3imic_reference</exec_depend>

@@ -13,6 +13,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>m3imic_msgs</exec_depend>
+  <exec_depend>m3imic_ros</exec_depend>
   <exec_depend>m3imic_core</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>launch</exec_depend>

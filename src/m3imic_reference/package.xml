@@ -14,6 +14,7 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>m3imic_msgs</exec_depend>
+  <exec_depend>m3imic_ros</exec_depend>
   <exec_depend>m3imic_core</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 

@@ -9,6 +9,7 @@
 
   <exec_depend>m3imic_core</exec_depend>
   <exec_depend>m3imic_msgs</exec_depend>
+  <exec_depend>m3imic_ros</exec_depend>
   <exec_depend>unitree_hg</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>

@@ -15,12 +15,10 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from m3imic_ros.node_main import run_node
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -32,6 +30,7 @@ from m3imic_bridge.config import BridgeConfig, ConfigError, parameter_table
 from m3imic_core import g1_lowlevel as ll
 from m3imic_core.parameters import unknown_parameters_error
 from m3imic_msgs.msg import JointCommand
+from m3imic_ros import convert
 from unitree_hg.msg import LowCmd, LowState, MotorCmd
 
 # The robot's streams: reliable, as Unitree's own ROS 2 examples subscribe and publish them.
@@ -45,11 +44,6 @@ QOS_LOWCMD = QoSProfile(
 QOS_SENSOR = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST
 )
-
-
-def _stamp_ns(ns: int) -> Time:
-    sec, nsec = divmod(int(ns), 1_000_000_000)
-    return Time(sec=sec, nanosec=nsec)
 
 
 class BridgeNode(Node):
@@ -113,7 +107,7 @@ class BridgeNode(Node):
         """The bridge's time: LowState.tick under clock_relay (the lockstep sim), else the node clock."""
         if self.cfg.clock_relay:
             return -np.inf if self._tick_ns is None else self._tick_ns * 1e-9
-        return self.get_clock().now().nanoseconds * 1e-9
+        return convert.clock_seconds(self)
 
     def _log_events(self) -> None:
         for ev in self.core.pop_events():
@@ -146,7 +140,9 @@ class BridgeNode(Node):
             self._drop(self.core.last_drop)
             return
         stamp = (
-            _stamp_ns(self._tick_ns) if self.cfg.clock_relay else self.get_clock().now().to_msg()
+            convert.time_from_ns(self._tick_ns)
+            if self.cfg.clock_relay
+            else self.get_clock().now().to_msg()
         )
         js = self._js
         js.header.stamp = stamp
@@ -154,12 +150,9 @@ class BridgeNode(Node):
         self.pub_joint.publish(js)
         imu = self._imu
         imu.header.stamp = stamp
-        w, x, y, z = r.quat_wxyz.tolist()
-        o = imu.orientation
-        o.x, o.y, o.z, o.w = x, y, z, w
-        g, a = imu.angular_velocity, imu.linear_acceleration
-        g.x, g.y, g.z = r.gyro.tolist()
-        a.x, a.y, a.z = r.accel.tolist()
+        convert.set_quat(imu.orientation, r.quat_wxyz.tolist())
+        convert.set_xyz(imu.angular_velocity, r.gyro.tolist())
+        convert.set_xyz(imu.linear_acceleration, r.accel.tolist())
         self.pub_imu.publish(imu)
         if (
             self.pub_clock is not None
@@ -225,23 +218,7 @@ class BridgeNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = BridgeNode()
-        except ConfigError as e:
-            print(f"[g1_bridge_node] FATAL: {e}", file=sys.stderr)
-            return 2
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    return run_node(BridgeNode, "g1_bridge_node", refused=(ConfigError,), args=args)
 
 
 if __name__ == "__main__":

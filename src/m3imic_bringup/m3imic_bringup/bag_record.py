@@ -16,18 +16,15 @@ the control loop (its subscriptions keep 1000 messages per topic).
 
 from __future__ import annotations
 
-import importlib
-import signal
 import sys
 import time
 from pathlib import Path
 
-import rclpy
+from m3imic_ros.message_fields import message_type
+from m3imic_ros.node_main import run_node
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from m3imic_core.parameters import unknown_parameters_error
 
@@ -37,19 +34,6 @@ PARAMETERS = {
     "path": ("", "the bag folder to create (rosbag2, MCAP storage); must not exist"),
     "discovery_period": (0.5, "look for new topics this often [s, wall clock]"),
 }
-
-_stop = False
-
-
-def _request_stop(signum, frame) -> None:  # noqa: ARG001
-    global _stop
-    _stop = True
-
-
-def message_class(type_name: str):
-    """The rclpy message class of ``pkg/msg/Name``."""
-    pkg, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
 
 
 def qos_for(publisher_qos: list) -> QoSProfile:
@@ -101,7 +85,7 @@ class BagRecorder(Node):
                 continue
             qos = qos_for([i.qos_profile for i in self.get_publishers_info_by_topic(topic)])
             self._subs[topic] = self.create_subscription(
-                message_class(types[0]),
+                message_type(types[0]),
                 topic,
                 lambda raw, t=topic: self.bag.write(t, time.time_ns(), raw),
                 qos,
@@ -117,33 +101,8 @@ class BagRecorder(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _request_stop)
-    signal.signal(signal.SIGTERM, _request_stop)
-    node = None
-    try:
-        try:
-            node = BagRecorder()
-        except BagError as e:
-            print(f"[bag_record] FATAL: {e}", file=sys.stderr)
-            return 2
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        while not _stop and rclpy.ok():
-            ex.spin_once(timeout_sec=0.1)
-        # what already arrived is written before the bag closes
-        t_end = time.monotonic() + 0.5
-        while time.monotonic() < t_end and rclpy.ok():
-            ex.spin_once(timeout_sec=0.05)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    # after the stop request, 0.5 s more: what already arrived is written before the bag closes
+    return run_node(BagRecorder, "bag_record", refused=(BagError,), args=args, drain_s=0.5)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from m3imic_core import robot
-from m3imic_core import rotations as rot
+from m3imic_ros import convert
 
 from .recorder import RobotSample, TrackingRecorder
 
@@ -50,6 +50,7 @@ class Monitor:
 
     def __init__(self, context, recorder: TrackingRecorder, modality: str) -> None:
         import rclpy
+        from m3imic_ros.references import MESSAGE_TYPES
         from nav_msgs.msg import Odometry
         from rclpy.parameter import Parameter
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -59,12 +60,9 @@ class Monitor:
 
         from m3imic_msgs.msg import (
             BodyPoses,
-            EndEffectorReference,
-            HumanPoseReference,
             JointCommand,
             PolicyStatus,
             ReferenceStatus,
-            RobotReference,
             SimStatus,
         )
         from m3imic_msgs.srv import ResetRobot
@@ -86,11 +84,7 @@ class Monitor:
             Odometry, "/sim/ground_truth/odom", lambda m: self._part(m, "odom"), be
         )
         n.create_subscription(JointState, "/joint_states", lambda m: self._part(m, "joints"), be)
-        ref_type = {
-            "robot": RobotReference,
-            "human": HumanPoseReference,
-            "ee": EndEffectorReference,
-        }[modality]
+        ref_type = MESSAGE_TYPES[modality]
         # commands and references are scored per period too (tracking fraction, first tracking frame, the
         # reference start): the same backlog. A monitor slower than the lockstep loop (it parses every body
         # pose) queues them; a keep-last queue of 100 drops the oldest of a longer backlog (with the late
@@ -133,12 +127,8 @@ class Monitor:
             tuple[float, str]
         ] = []  # (stamp, command_kind) of every /joint_command
 
-    @staticmethod
-    def _stamp(h) -> float:
-        return h.stamp.sec + 1e-9 * h.stamp.nanosec
-
     def _part(self, msg, kind: str) -> None:
-        key = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        key = convert.nanoseconds(msg.header.stamp)
         d = self._pending.setdefault(key, {})
         d[kind] = msg
         if len(d) == 3:
@@ -151,33 +141,24 @@ class Monitor:
 
     def _sample(self, stamp: float, d: dict) -> RobotSample:
         b = d["bodies"]
-        pos = np.array([[p.position.x, p.position.y, p.position.z] for p in b.poses])
-        quat = rot.xyzw_to_wxyz(
-            np.array(
-                [
-                    [p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w]
-                    for p in b.poses
-                ]
-            )
-        )
+        pos, quat = convert.poses_arrays(b.poses)
         order = [list(b.body_names).index(name) for name in robot.TRACKED_BODIES]
         js = d["joints"]
         jpos = dict(zip(js.name, js.position))
         q = np.array([jpos[j] for j in robot.JOINT_NAMES])
-        o = d["odom"].pose.pose.orientation
-        tw = d["odom"].twist.twist.linear
+        odom = d["odom"]
         return RobotSample.from_odom_twist(
             stamp,
             pos[order],
             quat[order],
-            rot.xyzw_to_wxyz(np.array([o.x, o.y, o.z, o.w])),
-            [tw.x, tw.y, tw.z],
+            convert.quat_wxyz(odom.pose.pose.orientation),
+            convert.xyz(odom.twist.twist.linear),
             q,
         )
 
     def _on_reference(self, msg) -> None:
         self.references += 1
-        stamp = self._stamp(msg.header)
+        stamp = convert.stamp_seconds(msg)
         self.rec.on_reference(stamp, msg.frame_index)
         if self.clock is not None:  # how far behind the sim clock the reference stream runs
             self.reference_lag_max = max(self.reference_lag_max, self.clock - stamp)
@@ -203,10 +184,10 @@ class Monitor:
 
     def _on_command(self, msg) -> None:
         self.commands += 1
-        self.command_log.append((self._stamp(msg.header), command_kind(msg)))
+        self.command_log.append((convert.stamp_seconds(msg), command_kind(msg)))
         arrays = (msg.position, msg.velocity, msg.effort, msg.kp, msg.kd)
         if not all(np.all(np.isfinite(np.asarray(a, dtype=float))) for a in arrays):
             self.nonfinite_commands += 1
 
     def _on_clock(self, msg) -> None:
-        self.clock = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        self.clock = convert.seconds(msg.clock)

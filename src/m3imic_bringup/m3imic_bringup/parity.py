@@ -47,7 +47,8 @@ def training_env_run(
     """Side (a): the training environment from the clip's first frame at rest."""
     import torch
 
-    from m3imic_train.env import EnvConfig, M3imicEnv
+    from m3imic_train.env import M3imicEnv
+    from m3imic_train.env_config import EnvConfig
     from m3imic_train.motion_library import ClipArrays, MotionLibrary
 
     policy, meta = artifact.load_artifact(policy_path or artifact.default_artifact_path())

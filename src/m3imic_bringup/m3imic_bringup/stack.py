@@ -29,7 +29,7 @@ command).
 The processes are started through a ``launch(package, executable,
 parameters=..., node_name=...)`` callable returning an object with
 ``alive()``, ``stop()`` and ``log_text()``: :class:`NodeProcess` here for
-the demo, the ``start_node`` fixture of ``tests/conftest.py`` in tests (its
+the demo, the ``start_node`` fixture of the repository's ``conftest.py`` in tests (its
 own ROS domain per test).
 """
 
@@ -44,7 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from m3imic_core import robot
-from m3imic_core import rotations as rot
+from m3imic_ros import convert
 
 from .clips import ReferenceClip
 from .monitor import REFERENCE_TOPICS, Monitor, command_kind  # noqa: F401 - command_kind: API
@@ -309,12 +309,7 @@ class StackRun:
         pos, quat, q = self.clip.start_pose()
         req = self.monitor.ResetRobot.Request()
         req.to_default = False
-        req.root_pose.position.x, req.root_pose.position.y, req.root_pose.position.z = (
-            float(v) for v in pos
-        )
-        x, y, z, w = rot.wxyz_to_xyzw(quat)
-        req.root_pose.orientation.x, req.root_pose.orientation.y = float(x), float(y)
-        req.root_pose.orientation.z, req.root_pose.orientation.w = float(z), float(w)
+        convert.set_pose(req.root_pose, pos, quat)
         req.joint_names = list(robot.JOINT_NAMES)
         req.joint_positions = [float(v) for v in q]
         res = self.call(self.monitor.cli_reset, req)
@@ -423,7 +418,7 @@ class StackRun:
         st = m.policy_status
         if st is None or m.clock is None or m.references == 0:
             return False
-        on_clock = abs(st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec - m.clock) < 1e-6
+        on_clock = abs(convert.stamp_seconds(st) - m.clock) < 1e-6
         return on_clock and 0.0 <= st.reference_age < 0.5 * robot.CONTROL_DT
 
     def wait_for_policy_reference(self, timeout: float) -> None:
@@ -437,7 +432,7 @@ class StackRun:
         policy = (
             "no /policy/status"
             if st is None
-            else f"/policy/status at t = {st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec:.3f} s, state "
+            else f"/policy/status at t = {convert.stamp_seconds(st):.3f} s, state "
             f"{st.state}, reference_age {st.reference_age:.3f} s (-1: none), {st.dropped_references} "
             f"references dropped ({st.message})"
         )

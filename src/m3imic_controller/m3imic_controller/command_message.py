@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from m3imic_ros.convert import set_time
 
 from m3imic_msgs.msg import JointCommand
 
@@ -27,9 +28,7 @@ class CommandMessage:
 
     def fill(self, cmd, now: float, mode: str) -> JointCommand:
         self.msg.mode = mode
-        st = self.msg.header.stamp
-        st.sec = int(now // 1)
-        st.nanosec = int((now - st.sec) * 1e9)
+        set_time(self.msg.header.stamp, now)
         for view, f in zip(self._views, self.FIELDS):
             view[:] = getattr(cmd, f)
         return self.msg

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from m3imic_ros.references import ReferenceWindow
 
-from m3imic_controller.reference_inputs import ReferenceWindow
 from m3imic_controller.state_inputs import RobotState
 from m3imic_core import layout, robot
 from m3imic_core import observations as obs

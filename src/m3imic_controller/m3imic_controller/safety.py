@@ -20,8 +20,8 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from m3imic_ros.references import ReferenceWindow
 
-from m3imic_controller.reference_inputs import ReferenceWindow
 from m3imic_controller.state_inputs import RobotState
 from m3imic_core import robot, scene
 

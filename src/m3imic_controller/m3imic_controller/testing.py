@@ -100,22 +100,9 @@ def make_test_artifact(
 
 
 # ------------------------------------------------------- reference messages
-def _quat_msg(q_wxyz):
-    from geometry_msgs.msg import Quaternion
-
-    x, y, z, w = (float(v) for v in rot.wxyz_to_xyzw(np.asarray(q_wxyz, dtype=np.float64)))
-    return Quaternion(x=x, y=y, z=z, w=w)
-
-
-def _header(stamp: float):
-    from builtin_interfaces.msg import Time
-    from std_msgs.msg import Header
-
-    sec = int(np.floor(stamp))
-    return Header(
-        stamp=Time(sec=sec, nanosec=int(round((stamp - sec) * 1e9)) % 1_000_000_000),
-        frame_id="world",
-    )
+# (m3imic_ros.references writes them; these fill in what a test leaves out)
+def _root_quats(root_quat, n: int) -> np.ndarray:
+    return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)) if root_quat is None else np.atleast_2d(root_quat)
 
 
 def robot_reference_msg(
@@ -125,30 +112,19 @@ def robot_reference_msg(
     joint_names=robot.JOINT_NAMES,
     frame_index: int = 0,
 ):
-    """m3imic_msgs/RobotReference with frames (n, 29) and root orientations (n, 4) wxyz."""
-    from geometry_msgs.msg import Point, Pose
-
-    from m3imic_msgs.msg import RobotJointFrame, RobotReference
+    """m3imic_msgs/RobotReference with frames (n, 29), root orientations (n, 4) wxyz, the pelvis
+    at the default height above the origin."""
+    from m3imic_ros import references
 
     joint_pos = np.atleast_2d(joint_pos)
-    rq = (
-        np.tile([1.0, 0, 0, 0], (len(joint_pos), 1))
-        if root_quat is None
-        else np.atleast_2d(root_quat)
-    )
-    frames = [
-        RobotJointFrame(
-            positions=[float(v) for v in q],
-            root_pose=Pose(position=Point(z=robot.DEFAULT_ROOT_HEIGHT), orientation=_quat_msg(r)),
-        )
-        for q, r in zip(joint_pos, rq)
-    ]
-    return RobotReference(
-        header=_header(stamp),
-        frame_index=frame_index,
-        frame_dt=layout.FRAME_DT,
-        joint_names=list(joint_names),
-        frames=frames,
+    root_pos = np.tile([0.0, 0.0, robot.DEFAULT_ROOT_HEIGHT], (len(joint_pos), 1))
+    return references.robot_reference(
+        stamp,
+        frame_index,
+        joint_pos,
+        root_pos,
+        _root_quats(root_quat, len(joint_pos)),
+        joint_names=joint_names,
     )
 
 
@@ -161,27 +137,14 @@ def human_reference_msg(
 ):
     """m3imic_msgs/HumanPoseReference; ``root_quat_smplx`` (n, 4) wxyz in the SMPL-X convention
     (default: a person standing upright facing +x)."""
-    from geometry_msgs.msg import Vector3
-
-    from m3imic_controller.reference_inputs import SMPLX_CANONICAL_TO_ZUP
-    from m3imic_msgs.msg import HumanPoseFrame, HumanPoseReference
+    from m3imic_ros import references
 
     pose_body = np.asarray(pose_body, dtype=np.float64).reshape(-1, layout.NUM_SMPLX_JOINTS, 3)
     if root_quat_smplx is None:
-        root_quat_smplx = np.tile(rot.matrix_to_quat(SMPLX_CANONICAL_TO_ZUP), (len(pose_body), 1))
-    frames = [
-        HumanPoseFrame(
-            body_pose=[Vector3(x=float(a[0]), y=float(a[1]), z=float(a[2])) for a in f],
-            root_orientation=_quat_msg(r),
-        )
-        for f, r in zip(pose_body, np.atleast_2d(root_quat_smplx))
-    ]
-    return HumanPoseReference(
-        header=_header(stamp),
-        frame_index=frame_index,
-        frame_dt=layout.FRAME_DT,
-        joint_names=list(joint_names),
-        frames=frames,
+        upright = rot.matrix_to_quat(references.SMPLX_CANONICAL_TO_ZUP)
+        root_quat_smplx = np.tile(upright, (len(pose_body), 1))
+    return references.human_reference(
+        stamp, frame_index, pose_body, np.atleast_2d(root_quat_smplx), joint_names=joint_names
     )
 
 
@@ -194,34 +157,18 @@ def ee_reference_msg(
     frame_index: int = 0,
 ):
     """m3imic_msgs/EndEffectorReference with poses (n, 5, 3) / (n, 5, 4 wxyz) in the pelvis frame."""
-    from geometry_msgs.msg import Point, Pose
+    from m3imic_ros import references
 
-    from m3imic_msgs.msg import EndEffectorFrame, EndEffectorReference
-
-    ee_pos = np.asarray(ee_pos, dtype=np.float64).reshape(-1, len(robot.END_EFFECTOR_BODIES), 3)
-    ee_quat = np.asarray(ee_quat, dtype=np.float64).reshape(-1, len(robot.END_EFFECTOR_BODIES), 4)
-    rq = (
-        np.tile([1.0, 0, 0, 0], (len(ee_pos), 1)) if root_quat is None else np.atleast_2d(root_quat)
-    )
-    frames = [
-        EndEffectorFrame(
-            poses=[
-                Pose(
-                    position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                    orientation=_quat_msg(q),
-                )
-                for p, q in zip(fp, fq)
-            ],
-            root_orientation=_quat_msg(r),
-        )
-        for fp, fq, r in zip(ee_pos, ee_quat, rq)
-    ]
-    return EndEffectorReference(
-        header=_header(stamp),
-        frame_index=frame_index,
-        frame_dt=layout.FRAME_DT,
-        link_names=list(link_names),
-        frames=frames,
+    k = len(robot.END_EFFECTOR_BODIES)
+    ee_pos = np.asarray(ee_pos, dtype=np.float64).reshape(-1, k, 3)
+    ee_quat = np.asarray(ee_quat, dtype=np.float64).reshape(-1, k, 4)
+    return references.ee_reference(
+        stamp,
+        frame_index,
+        ee_pos,
+        ee_quat,
+        _root_quats(root_quat, len(ee_pos)),
+        link_names=link_names,
     )
 
 

@@ -1,8 +1,9 @@
 """Fixtures for m3imic_controller tests.
 
 Unit tests need no ROS graph. Process tests start the installed executables
-through the workspace helpers in <repo>/tests/rosutil.py (unique
-ROS_DOMAIN_ID per test, localhost-only discovery, `ros2 run` paths).
+with the workspace fixtures of the repository's conftest.py (start_node,
+ros_graph: a ROS_DOMAIN_ID of their own, localhost-only discovery, `ros2 run`
+paths; helpers in <repo>/tests/rosutil.py).
 """
 
 import sys
@@ -11,11 +12,6 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[3]
-sys.path.insert(0, str(REPO / "tests"))
-import rosutil  # noqa: E402
-
-# the workspace fixtures (ros_domain, ros_graph, start_node, failure logs): one implementation
-globals().update(rosutil.workspace_fixtures())
 
 try:  # the training package, to compare observations with (source tree if not installed)
     import m3imic_train  # noqa: F401

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 import torch
+from m3imic_ros.references import ReferenceWindow
 
 from m3imic_controller import observation_builder as ob
-from m3imic_controller.reference_inputs import ReferenceWindow
 from m3imic_controller.state_inputs import RobotState
 from m3imic_core import layout, robot
 from m3imic_core import observations as obs

@@ -8,12 +8,10 @@ import pytest
 
 pytest.importorskip("m3imic_msgs.msg", reason="m3imic_msgs not built/sourced")
 
+from m3imic_ros.references import SMPLX_CANONICAL_TO_ZUP, smplx_root_to_pelvis  # noqa: E402
+
 from m3imic_controller import testing  # noqa: E402
-from m3imic_controller.reference_inputs import (  # noqa: E402
-    ReferenceRejected,
-    parse_reference,
-    smplx_root_to_pelvis,
-)
+from m3imic_controller.reference_inputs import ReferenceRejected, parse_reference  # noqa: E402
 from m3imic_core import layout, robot  # noqa: E402
 from m3imic_core import rotations as rot  # noqa: E402
 
@@ -165,8 +163,6 @@ def test_smplx_root_of_an_upright_person_facing_x_is_the_identity_pelvis():
 
 def test_canonical_axes_agree_with_the_training_data_convention():
     smplx = pytest.importorskip("m3imic_train.data.smplx")
-    from m3imic_controller.reference_inputs import SMPLX_CANONICAL_TO_ZUP
-
     np.testing.assert_array_equal(SMPLX_CANONICAL_TO_ZUP, smplx.CANONICAL_TO_ZUP)
 
 

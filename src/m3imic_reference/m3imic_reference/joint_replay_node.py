@@ -10,11 +10,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import robot_reference
 
 from m3imic_core import motion, robot
 from m3imic_msgs.msg import RobotReference
-from m3imic_reference import messages, windows
-from m3imic_reference.node_common import ClipPlayerNode, declare, run
+from m3imic_reference import windows
+from m3imic_reference.node_common import FILE_ERRORS, ClipPlayerNode, declare
 
 #: joint angles further than this outside the G1 joint range are not a G1 clip (degrees? wrong order?)
 LIMIT_SLACK = 0.5  # rad
@@ -71,7 +73,7 @@ class JointReplayNode(ClipPlayerNode):
     def build_message(self, cursors, stamp_msg, frame_index) -> RobotReference:
         q = np.stack([self.items[c.clip].joint_pos[c.frame] for c in cursors])
         roots = [self.timeline.root_pose(c) for c in cursors]
-        return messages.robot_reference(
+        return robot_reference(
             stamp_msg,
             frame_index,
             q,
@@ -82,7 +84,7 @@ class JointReplayNode(ClipPlayerNode):
 
 
 def main(args=None) -> int:
-    return run(JointReplayNode, "joint_replay_node", args)
+    return run_node(JointReplayNode, "joint_replay_node", refused=FILE_ERRORS, args=args)
 
 
 if __name__ == "__main__":

@@ -17,27 +17,29 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import ee_reference, reference_status
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
 from m3imic_core import layout, motion, robot
 from m3imic_core import rotations as rot
 from m3imic_msgs.msg import EndEffectorReference, ReferenceStatus
-from m3imic_reference import alignment, messages, mocap, windows
+from m3imic_reference import alignment, mocap, windows
 from m3imic_reference.ee_clip import EeTrajectory, ee_trajectory
 from m3imic_reference.joint_replay_node import check_joint_range
 from m3imic_reference.node_common import (
     ALIGN_SOURCES,
+    FILE_ERRORS,
     REFERENCE_QOS,
     STATUS_QOS,
     ClipPlayerNode,
     ConfigError,
     RobotPoseSource,
     declare,
-    now_s,
-    run,
     stamp,
 )
+from m3imic_ros import convert
 
 # Mocap input: best effort (docs/interfaces.md), a few deep so that samples
 # arriving between two executor passes reach the delay buffer.
@@ -95,7 +97,7 @@ class MocapEeNode(ClipPlayerNode):
         pos = np.stack([self.items[c.clip].ee_pos[c.frame] for c in cursors])
         quat = np.stack([self.items[c.clip].ee_quat[c.frame] for c in cursors])
         root = np.stack([self.timeline.root_pose(c)[1] for c in cursors])
-        return messages.ee_reference(stamp_msg, frame_index, pos, quat, root, self.frame_id)
+        return ee_reference(stamp_msg, frame_index, pos, quat, root, self.frame_id)
 
     # ------------------------------------------------------------ live mode
     def _setup_live(self) -> None:
@@ -217,11 +219,11 @@ class MocapEeNode(ClipPlayerNode):
 
     def _time_of(self, header) -> float:
         if self.use_stamps:
-            return header.stamp.sec + header.stamp.nanosec * 1e-9
-        return now_s(self)
+            return convert.seconds(header.stamp)
+        return convert.clock_seconds(self)
 
     def _add(self, name: str, t: float, pose) -> None:
-        pos, q = messages.pose_from_msg(pose)
+        pos, q = convert.pose_arrays(pose)
         if self.up == "y":
             pos = rot.quat_apply(_Y_UP_TO_Z_UP, pos)
             q = rot.quat_mul(_Y_UP_TO_Z_UP, q)
@@ -251,7 +253,7 @@ class MocapEeNode(ClipPlayerNode):
                 self._add(name, t, pose)
 
     def _live_tick(self) -> None:
-        now = now_s(self)
+        now = convert.clock_seconds(self)
         state = self.live.state(now)
         if state == "LIVE":
             w = self.live.window(now)
@@ -274,7 +276,7 @@ class MocapEeNode(ClipPlayerNode):
         if index <= self._last_index:
             index = self._last_index + 1
         self._last_index = index
-        msg = messages.ee_reference(
+        msg = ee_reference(
             stamp(self),
             index,
             w.ee_pos,
@@ -292,7 +294,7 @@ class MocapEeNode(ClipPlayerNode):
         return res
 
     def _live_status(self) -> None:
-        now = now_s(self)
+        now = convert.clock_seconds(self)
         newest = self.live.newest_time()
         input_age = -1.0 if newest is None else now - newest
         age = "" if newest is None else f", input age {input_age:.3f} s"
@@ -312,7 +314,7 @@ class MocapEeNode(ClipPlayerNode):
             f"{self.live.mode} mode, {self.live.received} poses received, {self.live.rejected} rejected"
             f"{age}{preview}{heading}{waiting}"
         )
-        st = messages.reference_status(
+        st = reference_status(
             stamp(self),
             f"{self.get_name()}/ee",
             "",
@@ -329,7 +331,7 @@ class MocapEeNode(ClipPlayerNode):
 
 
 def main(args=None) -> int:
-    return run(MocapEeNode, "mocap_ee_node", args)
+    return run_node(MocapEeNode, "mocap_ee_node", refused=FILE_ERRORS, args=args)
 
 
 if __name__ == "__main__":

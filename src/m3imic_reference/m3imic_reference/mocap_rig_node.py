@@ -13,23 +13,19 @@ live_input:=pose_array`` expects from a rig.
 from __future__ import annotations
 
 from geometry_msgs.msg import Pose, PoseArray
+from m3imic_ros.convert import clock_seconds, set_pose
+from m3imic_ros.node_main import run_node
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from m3imic_core import motion, scene
 from m3imic_reference.joint_replay_node import check_joint_range
-from m3imic_reference.node_common import ConfigError, declare, now_s, run, stamp
+from m3imic_reference.node_common import FILE_ERRORS, ConfigError, declare, stamp
 from m3imic_reference.rig import LINKS, RigClip, RigReplay
 
 RIG_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT
 )
-
-
-def _fill(pose: Pose, p, q) -> None:
-    pose.position.x, pose.position.y, pose.position.z = (float(v) for v in p)
-    o = pose.orientation
-    o.w, o.x, o.y, o.z = (float(v) for v in q)
 
 
 class MocapRigNode(Node):
@@ -75,18 +71,18 @@ class MocapRigNode(Node):
         )
 
     def _tick(self) -> None:
-        now = now_s(self)
+        now = clock_seconds(self)
         if self.t0 is None or now < self.t0:  # first sample, or the clock jumped back
             self.t0 = now
         pos, quat = self.replay.poses_at(now - self.t0)
         for pose, p, q in zip(self.msg.poses, pos, quat):
-            _fill(pose, p, q)
+            set_pose(pose, p, q)
         self.msg.header.stamp = stamp(self)
         self.pub.publish(self.msg)
 
 
 def main(args=None) -> int:
-    return run(MocapRigNode, "mocap_rig_node", args)
+    return run_node(MocapRigNode, "mocap_rig_node", refused=FILE_ERRORS, args=args)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,6 @@
 """What the three reference nodes share: QoS, parameters, the robot pose for
-alignment, the clip-player shell (timer, services, status) and ``main``.
+alignment, the clip-player shell (timer, services, status) and the errors
+that refuse a start (``FILE_ERRORS``, for :func:`m3imic_ros.node_main.run_node`).
 
 Each node is a small subclass that says how to load and validate its
 files and how to turn window cursors into its message.
@@ -8,16 +9,14 @@ files and how to turn window cursors into its message.
 from __future__ import annotations
 
 import math
-import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
+from m3imic_ros.references import reference_status
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -26,14 +25,13 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import Trigger
 
 from m3imic_core import motion
-from m3imic_core.parameters import unknown_parameters_error
 from m3imic_msgs.msg import ReferenceStatus
 from m3imic_msgs.srv import Seek
 from m3imic_reference import windows
 from m3imic_reference.alignment import G1_FORWARD, RobotPose
 from m3imic_reference.amass import AmassFormatError
-from m3imic_reference.messages import quat_from_msg, reference_status
 from m3imic_reference.playback import AlignedTimeline, Cursor, PlayState
+from m3imic_ros import convert
 
 # The reference stream: the policy wants the NEWEST window, never a backlog
 # (keep-last 1), and reliable delivery because a lost window costs a whole
@@ -67,10 +65,6 @@ class ConfigError(ValueError):
 
 
 FILE_ERRORS = (motion.MotionFormatError, AmassFormatError, ConfigError)
-
-
-def now_s(node: Node) -> float:
-    return node.get_clock().now().nanoseconds * 1e-9
 
 
 def stamp(node: Node) -> Time:
@@ -140,14 +134,13 @@ class RobotPoseSource:
         return not self.needed or self.pose is not None
 
     def _on_imu(self, msg: Imu) -> None:
-        q = quat_from_msg(msg.orientation)
+        q = convert.quat_wxyz(msg.orientation)
         if np.all(np.isfinite(q)) and abs(np.linalg.norm(q) - 1.0) < 0.05:
             self.pose = RobotPose.from_quat(q / np.linalg.norm(q))
 
     def _on_odom(self, msg: Odometry) -> None:
-        p = msg.pose.pose.position
-        q = quat_from_msg(msg.pose.pose.orientation)
-        xy = np.array([p.x, p.y])
+        p, q = convert.pose_arrays(msg.pose.pose)
+        xy = p[:2]
         if (
             np.all(np.isfinite(q))
             and np.all(np.isfinite(xy))
@@ -302,12 +295,12 @@ class ClipPlayerNode(Node):
         return True, msg
 
     def _on_start(self, request, response):
-        response.success, response.message = self._try_start(now_s(self))
+        response.success, response.message = self._try_start(convert.clock_seconds(self))
         return response
 
     def _on_pause(self, request, response):
         pb = self.timeline.playback
-        now = now_s(self)
+        now = convert.clock_seconds(self)
         if pb.state is not PlayState.PLAYING:
             response.success, response.message = False, f"not playing (state {pb.state.value})"
             return response
@@ -319,7 +312,7 @@ class ClipPlayerNode(Node):
         return response
 
     def _on_seek(self, request, response):
-        now = now_s(self)
+        now = convert.clock_seconds(self)
         if not math.isfinite(request.time):
             response.success, response.message = False, f"time {request.time} is not a number"
             return response
@@ -337,7 +330,7 @@ class ClipPlayerNode(Node):
 
     # ----- stream
     def _on_clock(self, msg: ClockMsg) -> None:
-        t = msg.clock.sec * 1_000_000_000 + msg.clock.nanosec
+        t = convert.nanoseconds(msg.clock)
         standing = t == self._last_clock_ns and self.get_clock().now().nanoseconds == t
         self._last_clock_ns = t
         if not standing:
@@ -380,17 +373,13 @@ class ClipPlayerNode(Node):
             elif cursors[0].clip != self._last_clip and self._last_clip >= 0:
                 self.get_logger().info(f"now playing {self.names[cursors[0].clip]}")
             self._last_state, self._last_clip = pb.state, cursors[0].clip
-        msg = self.build_message(
-            cursors,
-            Time(sec=now_ns // 1_000_000_000, nanosec=now_ns % 1_000_000_000),
-            pb.stream_index(now),
-        )
+        msg = self.build_message(cursors, convert.time_from_ns(now_ns), pb.stream_index(now))
         self.pub.publish(msg)
         self._last_sent = (now_ns, msg)
 
     def _publish_status(self) -> None:
         pb = self.timeline.playback
-        now = now_s(self)
+        now = convert.clock_seconds(self)
         c, t = pb.clip_time(now)
         self.status_pub.publish(self._status(c, t, pb.stream_index(now), pb.state.value))
 
@@ -409,31 +398,3 @@ class ClipPlayerNode(Node):
         )
         st.heading_offset = float(self._heading_offset)
         return st
-
-
-# ---------------------------------------------------------------------- main
-def run(node_factory: Callable[[], Node], name: str, args: Sequence[str] | None = None) -> int:
-    """Create the node and spin; a file or parameter problem exits 2 with one clear line."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = node_factory()
-        unknown = unknown_parameters_error(
-            getattr(node, "_parameter_overrides", {}) or {}, node._parameters
-        )
-        if unknown:
-            node.destroy_node()
-            raise ConfigError(unknown)
-    except FILE_ERRORS as e:
-        rclpy.logging.get_logger(name).fatal(f"refusing to start: {e}")
-        print(f"{name}: error: {e}", file=sys.stderr, flush=True)
-        rclpy.try_shutdown()
-        return 2
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
-    return 0

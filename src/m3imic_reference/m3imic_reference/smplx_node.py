@@ -10,11 +10,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import human_reference
 
 from m3imic_msgs.msg import HumanPoseReference
-from m3imic_reference import amass, messages, windows
+from m3imic_reference import amass, windows
 from m3imic_reference.alignment import SMPLX_FORWARD
-from m3imic_reference.node_common import ClipPlayerNode, declare, run
+from m3imic_reference.node_common import FILE_ERRORS, ClipPlayerNode, declare
 
 
 class SmplxNode(ClipPlayerNode):
@@ -45,11 +47,11 @@ class SmplxNode(ClipPlayerNode):
     def build_message(self, cursors, stamp_msg, frame_index) -> HumanPoseReference:
         pb = np.stack([self.items[c.clip].pose_body_aa[c.frame] for c in cursors])
         root = np.stack([self.timeline.root_pose(c)[1] for c in cursors])
-        return messages.human_reference(stamp_msg, frame_index, pb, root, self.frame_id)
+        return human_reference(stamp_msg, frame_index, pb, root, self.frame_id)
 
 
 def main(args=None) -> int:
-    return run(SmplxNode, "smplx_node", args)
+    return run_node(SmplxNode, "smplx_node", refused=FILE_ERRORS, args=args)
 
 
 if __name__ == "__main__":

@@ -1,31 +1,9 @@
-"""Fixtures of the m3imic_reference tests.
+"""Fixtures of the m3imic_reference tests (the workspace's ros_graph, start_node and shared_data
+come from the repository's conftest.py)."""
 
-Process-level tests reuse the workspace helpers of ``<repo>/tests``
-(rosutil.py: isolated ROS domain, installed executables started as
-``ros2 run`` would); their fixtures are imported from there so there is one
-implementation.
-"""
-
-import os
-import sys
 from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[3]
-SHARED_DATA = Path(os.environ.get("M3IMIC_SHARED_DATA", REPO / ".." / "shared" / "data")).resolve()
-
-sys.path.insert(0, str(REPO / "tests"))
-import rosutil  # noqa: E402
-
-globals().update(rosutil.workspace_fixtures())
-
-
-@pytest.fixture(scope="session")
-def shared_data() -> Path:
-    if not SHARED_DATA.is_dir():
-        pytest.skip(f"shared motion data not found at {SHARED_DATA} (set M3IMIC_SHARED_DATA)")
-    return SHARED_DATA
 
 
 @pytest.fixture(scope="session")

@@ -17,13 +17,22 @@ import rosutil
 rosutil.require_workspace(("m3imic_msgs", "m3imic_reference"))
 
 import amass_fixtures as fx  # noqa: E402
-from builtin_interfaces.msg import Time  # noqa: E402
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion  # noqa: E402
+from m3imic_ros.convert import (  # noqa: E402
+    pose_arrays,
+    pose_msg,
+    quat_msg,
+    quat_wxyz,
+    seconds,
+    time_from_ns,
+    time_msg,
+)
+from m3imic_ros.references import decode_reference  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
-from test_reference_messages import assert_policy_accepts  # noqa: E402
+from test_reference_readme import assert_policy_accepts  # noqa: E402
 
 from m3imic_core import layout, motion, robot  # noqa: E402
 from m3imic_core import rotations as rot  # noqa: E402
@@ -34,7 +43,7 @@ from m3imic_msgs.msg import (  # noqa: E402
     RobotReference,
 )
 from m3imic_msgs.srv import Seek  # noqa: E402
-from m3imic_reference import alignment, amass, messages  # noqa: E402
+from m3imic_reference import alignment, amass  # noqa: E402
 
 PKG = "m3imic_reference"
 REPO = Path(__file__).resolve().parents[3]
@@ -44,20 +53,12 @@ ROBOT_YAW = math.pi / 2
 
 
 # ------------------------------------------------------------------ helpers
-def sec(t: Time) -> float:
-    return t.sec + t.nanosec * 1e-9
-
-
-def quat_xyzw(q_wxyz) -> Quaternion:
-    return messages.quat_msg(q_wxyz)
-
-
 def odom_publisher(graph, node):
     """Publish the robot's pose (ROBOT_XY, ROBOT_YAW) on the ground-truth odometry at 20 Hz."""
     pub = node.create_publisher(Odometry, "/sim/ground_truth/odom", 10)
     msg = Odometry()
     msg.pose.pose.position = Point(x=ROBOT_XY[0], y=ROBOT_XY[1], z=0.78)
-    msg.pose.pose.orientation = quat_xyzw(
+    msg.pose.pose.orientation = quat_msg(
         rot.quat_mul(
             alignment.yaw_to_quat(ROBOT_YAW), rot.axis_angle_to_quat(np.array([0.05, 0.0, 0.0]))
         )
@@ -92,7 +93,7 @@ def check_robot_window(
     idx = np.minimum(i0 + 2 * np.arange(10), clip.num_frames - 1)
     np.testing.assert_allclose(q, clip.joint_pos[idx], atol=1e-9)
     exp_p, exp_q = align.apply(clip.root_pos[idx], clip.root_quat[idx])
-    got = [messages.pose_from_msg(f.root_pose) for f in msg.frames]
+    got = [pose_arrays(f.root_pose) for f in msg.frames]
     np.testing.assert_allclose(np.array([p for p, _ in got]), exp_p, atol=1e-9)
     np.testing.assert_allclose(
         np.abs(np.sum(np.array([r for _, r in got]) * exp_q, -1)), 1.0, atol=1e-9
@@ -123,7 +124,7 @@ def test_joint_replay_registry_clip_aligned_clamped_and_controlled(ros_graph, st
     np.testing.assert_allclose(p0[:2], ROBOT_XY, atol=1e-12)
     assert float(alignment.heading(q0)) == pytest.approx(ROBOT_YAW)
     firsts = [check_robot_window(m, clip, align) for m in robots[:5]]
-    assert_policy_accepts("robot", robots[0], now=sec(robots[0].header.stamp))
+    assert_policy_accepts("robot", robots[0], now=seconds(robots[0].header.stamp))
     assert firsts[0] <= 25, "playback did not start at the top of the clip"
     idx = [m.frame_index for m in robots[:5]]
     # the index is the 50 fps stream time: it never decreases, and an equal index (timer jitter
@@ -204,11 +205,7 @@ def test_joint_replay_g1_moves_csv_as_recorded_and_sim_time(ros_graph, start_nod
     def step(n=1):
         for _ in range(n):
             t[0] += 0.02
-            clock_pub.publish(
-                Clock(
-                    clock=Time(sec=int(t[0]), nanosec=int(round((t[0] % 1) * 1e9)) % 1_000_000_000)
-                )
-            )
+            clock_pub.publish(Clock(clock=time_msg(t[0])))
             ros_graph.spin_for(0.03)
 
     assert ros_graph.spin_until(lambda: (step(), len(robots) >= 1)[1], 60.0), (
@@ -216,12 +213,12 @@ def test_joint_replay_g1_moves_csv_as_recorded_and_sim_time(ros_graph, start_nod
     )
     assert ros_graph.spin_until(lambda: (step(), len(robots) >= 15)[1], 60.0)
     for m in robots[-12:]:
-        s = sec(m.header.stamp)
+        s = seconds(m.header.stamp)
         assert 1000.0 < s <= t[0] + 1e-6, f"stamp {s} is not simulation time (clock at {t[0]})"
         i0 = check_robot_window(m, clip, alignment.IDENTITY)
         # lockstep: the clip frame IS the stream index (started at frame 0, never paused)
         assert i0 == m.frame_index
-    stamps = np.array([sec(m.header.stamp) for m in robots[-12:]])
+    stamps = np.array([seconds(m.header.stamp) for m in robots[-12:]])
     idx = np.array([m.frame_index for m in robots[-12:]])
     np.testing.assert_allclose(np.diff(idx), np.round(np.diff(stamps) * 50), atol=0)
 
@@ -246,19 +243,19 @@ def test_standing_clock_sends_the_current_window_paused_sim_start(ros_graph, sta
     t_ns = [0]
 
     def repeat():  # what a paused or waiting lockstep sim does (every 0.5 s there; faster here)
-        clock_pub.publish(Clock(clock=Time(sec=t_ns[0] // 10**9, nanosec=t_ns[0] % 10**9)))
+        clock_pub.publish(Clock(clock=time_from_ns(t_ns[0])))
         ros_graph.spin_for(0.1)
 
     assert ros_graph.spin_until(lambda: (repeat(), len(robots) >= 3)[1], 60.0), (
         "no window on a standing clock"
     )
-    assert {(sec(m.header.stamp), m.frame_index) for m in robots} == {(0.0, 0)}, (
+    assert {(seconds(m.header.stamp), m.frame_index) for m in robots} == {(0.0, 0)}, (
         "not frame 0 at t = 0, repeated"
     )
     n0 = len(robots)
     t_ns[0] = 20_000_000  # the sim resumes: one control period
     assert ros_graph.spin_until(lambda: (repeat(), len(robots) > n0)[1], 30.0)
-    assert (sec(robots[n0].header.stamp), robots[n0].frame_index) == (0.02, 1)
+    assert (seconds(robots[n0].header.stamp), robots[n0].frame_index) == (0.02, 1)
 
 
 # ---------------------------------------------------------------- smplx_node
@@ -277,7 +274,7 @@ def test_smplx_node_window_against_source_and_heading_alignment(ros_graph, start
         node = ros_graph.node(f"tester_{path.stem}")
         humans = collector(node, HumanPoseReference, "/reference/human")
         imu = Imu()
-        imu.orientation = quat_xyzw(alignment.yaw_to_quat(imu_yaw))
+        imu.orientation = quat_msg(alignment.yaw_to_quat(imu_yaw))
         imu_pub = node.create_publisher(Imu, "/imu", 10)
         node.create_timer(0.05, lambda: imu_pub.publish(imu))
         proc = start_node(
@@ -317,8 +314,8 @@ def test_smplx_node_window_against_source_and_heading_alignment(ros_graph, start
                 # against the analytic truth of the file (slerp resampling, not linear axis-angle)
                 truth = rot.axis_angle_to_quat(fx.pose_body(idx / 50.0))
                 assert np.abs(np.sum(q * truth, -1)).min() > np.cos(5e-4 / 2)
-            assert_policy_accepts("human", m, now=sec(m.header.stamp))
-            root = np.array([messages.quat_from_msg(f.root_orientation) for f in m.frames])
+            assert_policy_accepts("human", m, now=seconds(m.header.stamp))
+            root = np.array([quat_wxyz(f.root_orientation) for f in m.frames])
             np.testing.assert_allclose(
                 np.abs(np.sum(root * a.rotate(src.root_quat[idx]), -1)), 1.0, atol=1e-9
             )
@@ -479,9 +476,9 @@ def rig_pose_array(t: float, stamp_s: float) -> PoseArray:
     root_p = np.array([0.8 * (t - T_BASE), 0.3, 0.8])
     pos = root_p + rot.quat_apply(np.tile(root_q, (6, 1)), rig_local(t))
     msg = PoseArray()
-    msg.header.stamp = Time(sec=int(stamp_s), nanosec=int((stamp_s % 1) * 1e9))
+    msg.header.stamp = time_msg(stamp_s)
     msg.header.frame_id = "mocap"
-    msg.poses = [messages.pose_msg(p, root_q) for p in pos]
+    msg.poses = [pose_msg(p, root_q) for p in pos]
     return msg
 
 
@@ -520,9 +517,9 @@ def check_ee_frames(m: EndEffectorReference, expect_len: int, tol: float):
     assert len(m.frames) == expect_len
     times = []
     for f in m.frames:
-        yaw = float(alignment.heading(messages.quat_from_msg(f.root_orientation)))
+        yaw = float(alignment.heading(quat_wxyz(f.root_orientation)))
         t = T_BASE + yaw / 0.5
-        pos = np.array([messages.pose_from_msg(p)[0] for p in f.poses])
+        pos = np.array([pose_arrays(p)[0] for p in f.poses])
         np.testing.assert_allclose(pos, rig_local(t)[1:], atol=tol)
         times.append(t)
     return np.array(times)
@@ -543,7 +540,7 @@ def test_mocap_live_hold_mode(ros_graph, start_node):
         assert any(abs(t - ts) < 1e-6 for _, ts in sent), (
             "held frame is not one of the samples sent"
         )
-        age = sec(m.header.stamp) - (t_wall0 + (t - T_BASE))
+        age = seconds(m.header.stamp) - (t_wall0 + (t - T_BASE))
         assert -1e-3 < age < 0.5, f"hold published a frame {age:.3f} s old (stale_timeout 0.5 s)"
     idx = [m.frame_index for m in ees]
     assert all(b > a for a, b in zip(idx, idx[1:]))
@@ -575,14 +572,14 @@ def test_mocap_live_delay_mode_gives_a_true_future(ros_graph, start_node):
         # interpolated between 100 Hz samples: a line through a 0.1 m, 4 rad/s swing is within 2e-5 m;
         # a frame 0.04 s off would miss by ~16 mm
         times = check_ee_frames(m, 10, tol=1e-4)
-        assert_policy_accepts("ee", m, now=sec(m.header.stamp))
+        assert_policy_accepts("ee", m, now=seconds(m.header.stamp))
         np.testing.assert_allclose(np.diff(times), 0.04, atol=1e-6)
         # frames[9] is a sample really received (the newest), frames[0] lies 0.36 s before it:
         # the window is a true future of 0.36 s, paid for by 0.36 s (+ input age) of latency
         assert any(abs(times[-1] - ts) < 1e-6 for _, ts in sent), (
             "last frame is not the newest input"
         )
-        behind = sec(m.header.stamp) - (t_wall0 + (times[0] - T_BASE))
+        behind = seconds(m.header.stamp) - (t_wall0 + (times[0] - T_BASE))
         # ... plus the input's own age, which the node bounds by stale_timeout (0.5 s)
         assert 0.36 - 1e-3 < behind < 0.36 + 0.5, behind
 
@@ -612,8 +609,8 @@ def test_mocap_single_hand_typed_frame_is_accepted(ros_graph, start_node):
     assert ros_graph.spin_until(lambda: len(ees) >= 30, 15.0), (
         "a single frame was not accepted and held"
     )
-    d = messages.decode_ee_reference(ees[-1])
-    np.testing.assert_allclose(d["ee_pos"], np.tile(OFFSETS[1:], (10, 1, 1)), atol=1e-9)
+    w = decode_reference("ee", ees[-1])
+    np.testing.assert_allclose(w.ee_pos, np.tile(OFFSETS[1:], (10, 1, 1)), atol=1e-9)
 
 
 def test_mocap_file_mode_playlist_continues_into_the_next_clip(ros_graph, start_node):
@@ -658,7 +655,7 @@ def test_mocap_file_mode_playlist_continues_into_the_next_clip(ros_graph, start_
     assert ros_graph.spin_until(lambda: len(ees) >= n + 3, 10.0)
 
     def first_frame(m):
-        return np.array([messages.pose_from_msg(p)[0] for p in m.frames[0].poses])
+        return np.array([pose_arrays(p)[0] for p in m.frames[0].poses])
 
     after = [
         m
@@ -667,8 +664,8 @@ def test_mocap_file_mode_playlist_continues_into_the_next_clip(ros_graph, start_
     ]
     assert after, "no window from the end of clip 1 after the seek"
     m = after[0]
-    pos = np.array([[messages.pose_from_msg(p)[0] for p in f.poses] for f in m.frames])
-    root = np.array([messages.quat_from_msg(f.root_orientation) for f in m.frames])
+    pos = np.array([[pose_arrays(p)[0] for p in f.poses] for f in m.frames])
+    root = np.array([quat_wxyz(f.root_orientation) for f in m.frames])
     i0 = match_frame(trajs[0].ee_pos, pos[0])
     assert n0 - 17 <= i0 < n0 - 1, i0
     crossed = 0

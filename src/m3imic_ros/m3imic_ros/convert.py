@@ -80,13 +80,14 @@ def quats_wxyz(qs: Iterable) -> np.ndarray:
 
 def set_quat(q, q_wxyz: Sequence[float]) -> None:
     """Write a wxyz quaternion into an existing ``Quaternion``."""
-    q.w, q.x, q.y, q.z = (float(v) for v in q_wxyz)
+    q.w, q.x, q.y, q.z = float(q_wxyz[0]), float(q_wxyz[1]), float(q_wxyz[2]), float(q_wxyz[3])
 
 
 def quat_msg(q_wxyz: Sequence[float]) -> Quaternion:
     """(4,) wxyz -> ``geometry_msgs/Quaternion``."""
-    w, x, y, z = (float(v) for v in q_wxyz)
-    return Quaternion(x=x, y=y, z=z, w=w)
+    return Quaternion(
+        x=float(q_wxyz[1]), y=float(q_wxyz[2]), z=float(q_wxyz[3]), w=float(q_wxyz[0])
+    )
 
 
 # ------------------------------------------------------ points and poses
@@ -102,7 +103,7 @@ def xyzs(ps: Iterable) -> np.ndarray:
 
 def set_xyz(p, v: Sequence[float]) -> None:
     """Write a 3-vector into an existing ``Point`` / ``Vector3``."""
-    p.x, p.y, p.z = (float(c) for c in v)
+    p.x, p.y, p.z = float(v[0]), float(v[1]), float(v[2])
 
 
 def point_msg(v: Sequence[float]) -> Point:

@@ -269,7 +269,8 @@ def _name_order(msg, modality: str, frame_field: str) -> np.ndarray | None:
     lens = {len(getattr(f, frame_field)) for f in msg.frames}
     if lens != {len(names)}:
         raise ReferenceRejected(
-            "names", f"frames carry {sorted(lens)} {frame_field} entries, the message names {len(names)}"
+            "names",
+            f"frames carry {sorted(lens)} {frame_field} entries, the message names {len(names)}",
         )
     if names == list(expected):
         return None

@@ -8,10 +8,11 @@ import pytest
 
 pytest.importorskip("m3imic_msgs.msg", reason="m3imic_msgs not built/sourced")
 
+from m3imic_ros.references import ReferenceRejected, decode_reference  # noqa: E402
+
 from m3imic_core import layout, robot  # noqa: E402
 from m3imic_core import rotations as rot  # noqa: E402
 from m3imic_ros import references as refs  # noqa: E402
-from m3imic_ros.references import ReferenceRejected, decode_reference  # noqa: E402
 
 RNG = np.random.default_rng(1)
 ID = np.array([1.0, 0.0, 0.0, 0.0])
@@ -174,6 +175,8 @@ def test_first_frames_for_drawing():
 
 
 def test_status_of_a_clip_source():
-    st = refs.reference_status(refs.convert.time_msg(4.0), "n/replay", "walk", 1.5, 8.0, 75, "PLAYING")
+    st = refs.reference_status(
+        refs.convert.time_msg(4.0), "n/replay", "walk", 1.5, 8.0, 75, "PLAYING"
+    )
     assert (st.clip, st.time, st.frame_index, st.state) == ("walk", 1.5, 75, "PLAYING")
     assert st.input_age == st.preview_delay == -1.0

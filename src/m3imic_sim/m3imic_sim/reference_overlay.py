@@ -10,25 +10,16 @@ simulation never depends on any of this.
 
 from __future__ import annotations
 
-import numpy as np
+from m3imic_ros.references import ReferenceRejected, first_ee_frame, first_robot_frame
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from m3imic_core.kinematic_pose import PoseError
-from m3imic_core.rotations import xyzw_to_wxyz
 from m3imic_msgs.msg import EndEffectorReference, HumanPoseReference, PolicyStatus, RobotReference
 from m3imic_sim.reference_ghost import ReferenceGhost, clip_time_of
 
 # as the reference publishers (reliable, keep last 1): only the newest frame is drawn
 _QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def _wxyz(o) -> np.ndarray:
-    return xyzw_to_wxyz(np.array([o.x, o.y, o.z, o.w], dtype=np.float64))
-
-
-def _xyz(p) -> np.ndarray:
-    return np.array([p.x, p.y, p.z], dtype=np.float64)
 
 
 def attach(node: Node, ghost: ReferenceGhost) -> None:
@@ -43,32 +34,15 @@ def attach(node: Node, ghost: ReferenceGhost) -> None:
         )
 
     def on_robot(msg: RobotReference) -> None:
-        if not msg.frames:
-            return drop("/reference/robot", "no frames")
-        f = msg.frames[0]
         try:
-            ghost.set_robot_reference(
-                _xyz(f.root_pose.position),
-                _wxyz(f.root_pose.orientation),
-                list(msg.joint_names),
-                np.asarray(f.positions, dtype=np.float64),
-                clip_time_of(msg.frame_index),
-            )
-        except PoseError as e:
+            ghost.set_robot_reference(*first_robot_frame(msg), clip_time_of(msg.frame_index))
+        except (PoseError, ReferenceRejected) as e:
             drop("/reference/robot", str(e))
 
     def on_ee(msg: EndEffectorReference) -> None:
-        if not msg.frames:
-            return drop("/reference/ee", "no frames")
-        f = msg.frames[0]
         try:
-            ghost.set_ee_reference(
-                np.array([_xyz(p.position) for p in f.poses]).reshape(-1, 3),
-                np.array([_wxyz(p.orientation) for p in f.poses]).reshape(-1, 4),
-                _wxyz(f.root_orientation),
-                clip_time_of(msg.frame_index),
-            )
-        except PoseError as e:
+            ghost.set_ee_reference(*first_ee_frame(msg), clip_time_of(msg.frame_index))
+        except (PoseError, ReferenceRejected) as e:
             drop("/reference/ee", str(e))
 
     def on_human(msg: HumanPoseReference) -> None:

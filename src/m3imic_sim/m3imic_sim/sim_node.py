@@ -15,22 +15,21 @@ docs/interfaces.md; see the package README for the full table.
 from __future__ import annotations
 
 import os
-import signal
 import sys
 import time
+from collections.abc import Callable
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose
+from m3imic_ros.node_main import run_node
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState
 from std_srvs.srv import SetBool
@@ -40,9 +39,9 @@ from m3imic_core import robot
 from m3imic_core.command_check import to_joint_command
 from m3imic_core.parameters import unknown_parameters_error
 from m3imic_core.pd import CommandError
-from m3imic_core.rotations import wxyz_to_xyzw, xyzw_to_wxyz
 from m3imic_msgs.msg import BodyPoses, JointCommand, SimStatus
 from m3imic_msgs.srv import ResetRobot
+from m3imic_ros import convert
 from m3imic_sim.config import ConfigError, SimConfig, parameter_table
 from m3imic_sim.lowlevel_interface import LowLevelInterface
 from m3imic_sim.simulator import ResetError, Simulator
@@ -75,18 +74,6 @@ _LOCKSTEP_REPEAT_S = 0.5
 # Paused realtime sim: state and /clock again every this many wall seconds (the policy's
 # state_timeout is on the same frozen clock, so the rate only bounds start-up latency).
 _PAUSED_REPEAT_S = 0.05
-_stop_requested = False
-
-
-def _request_stop(signum, frame) -> None:  # noqa: ARG001
-    """SIGINT/SIGTERM: leave the loop, then close the video cleanly (a killed ffmpeg leaves no MP4)."""
-    global _stop_requested
-    _stop_requested = True
-
-
-def _stamp(t: float) -> Time:
-    sec, nsec = divmod(int(round(t * 1e9)), 1_000_000_000)
-    return Time(sec=sec, nanosec=nsec)
 
 
 def _descriptor(name: str, default, description: str, rng, choices) -> ParameterDescriptor:
@@ -227,10 +214,10 @@ class SimNode(Node):
             if req.to_default:
                 self.sim.reset()
             else:
-                p, o = req.root_pose.position, req.root_pose.orientation
+                pos, quat = convert.pose_arrays(req.root_pose)
                 self.sim.reset(
-                    root_pos=np.array([p.x, p.y, p.z]),
-                    root_quat_wxyz=xyzw_to_wxyz(np.array([o.x, o.y, o.z, o.w])),
+                    root_pos=pos,
+                    root_quat_wxyz=quat,
                     joint_names=list(req.joint_names),
                     joint_positions=np.asarray(req.joint_positions, dtype=np.float64),
                 )
@@ -265,7 +252,7 @@ class SimNode(Node):
     # ------------------------------------------------------------ publishing
     def publish_state(self) -> None:
         """/joint_states, /imu, ground truth — all stamped with sim time; /clock goes after."""
-        stamp = _stamp(self.sim.total_time)
+        stamp = convert.time_msg(self.sim.total_time)
         if self.lowlevel is not None:
             last = [(self.lowlevel.pub, self.lowlevel.publish())]
         else:
@@ -287,16 +274,9 @@ class SimNode(Node):
         r = sim.imu()
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = stamp, self.cfg.imu_frame
-        o = wxyz_to_xyzw(r.quat_wxyz)
-        imu.orientation.x, imu.orientation.y, imu.orientation.z, imu.orientation.w = (
-            float(v) for v in o
-        )
-        imu.angular_velocity.x, imu.angular_velocity.y, imu.angular_velocity.z = (
-            float(v) for v in r.gyro
-        )
-        imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (
-            float(v) for v in r.accel
-        )
+        convert.set_quat(imu.orientation, r.quat_wxyz)
+        convert.set_xyz(imu.angular_velocity, r.gyro)
+        convert.set_xyz(imu.linear_acceleration, r.accel)
         for cov, std in (
             (imu.orientation_covariance, self.cfg.imu_orientation_noise),
             (imu.angular_velocity_covariance, self.cfg.imu_gyro_noise),
@@ -315,13 +295,9 @@ class SimNode(Node):
             od = Odometry()
             od.header.stamp, od.header.frame_id = stamp, self.cfg.world_frame
             od.child_frame_id = self.cfg.base_frame
-            _set_pose(od.pose.pose, b.pos, b.quat_wxyz)
-            od.twist.twist.linear.x, od.twist.twist.linear.y, od.twist.twist.linear.z = (
-                float(v) for v in b.lin_vel_b
-            )
-            od.twist.twist.angular.x, od.twist.twist.angular.y, od.twist.twist.angular.z = (
-                float(v) for v in b.ang_vel_b
-            )
+            convert.set_pose(od.pose.pose, b.pos, b.quat_wxyz)
+            convert.set_xyz(od.twist.twist.linear, b.lin_vel_b)
+            convert.set_xyz(od.twist.twist.angular, b.ang_vel_b)
             self.pub_odom.publish(od)
             last.append((self.pub_odom, od))
             pos, quat = sim.body_poses()
@@ -330,9 +306,7 @@ class SimNode(Node):
             bp = self._body_msg
             bp.header.stamp = stamp
             for pose, p, q in zip(bp.poses, pos.tolist(), quat.tolist()):
-                pt, o = pose.position, pose.orientation
-                pt.x, pt.y, pt.z = p
-                o.w, o.x, o.y, o.z = q
+                convert.set_pose(pose, p, q)
             self.pub_bodies.publish(bp)
             last.append((self.pub_bodies, bp))
 
@@ -342,7 +316,7 @@ class SimNode(Node):
             pub.publish(msg)
 
     def publish_clock(self) -> None:
-        self.pub_clock.publish(ClockMsg(clock=_stamp(self.sim.total_time)))
+        self.pub_clock.publish(ClockMsg(clock=convert.time_msg(self.sim.total_time)))
 
     def _publish_status(self) -> None:
         now = time.monotonic()
@@ -352,7 +326,7 @@ class SimNode(Node):
         self._rtf_mark = (now, self.sim.total_time)
         sim = self.sim
         st = SimStatus()
-        st.header.stamp = _stamp(sim.total_time)
+        st.header.stamp = convert.time_msg(sim.total_time)
         st.mode = sim.mode.value
         st.fallen = bool(sim.fallen)
         st.base_held = bool(sim.base_held)
@@ -419,21 +393,19 @@ class SimNode(Node):
                 if self.viewer.is_running():
                     self.viewer.sync()
 
-    def alive(self) -> bool:
-        return not _stop_requested and rclpy.ok(context=self.context)
-
-    def run(self, executor: SingleThreadedExecutor) -> None:
+    def spin(self, executor: Executor, running: Callable[[], bool]) -> None:
+        """The clock loop, until ``running()`` turns false (SIGINT/SIGTERM: see run_node)."""
         if self.cfg.lockstep:
-            self._run_lockstep(executor)
+            self._run_lockstep(executor, running)
         else:
-            self._run_realtime(executor)
+            self._run_realtime(executor, running)
 
-    def _run_realtime(self, ex: SingleThreadedExecutor) -> None:
+    def _run_realtime(self, ex: Executor, alive: Callable[[], bool]) -> None:
         c, sim = self.cfg, self.sim
         period = c.steps_per_state * c.physics_dt / c.realtime_speed  # wall seconds per cycle
         deadline = time.monotonic()
         repeat_at = deadline
-        while self.alive():
+        while alive():
             if not sim.paused:
                 sim.step(c.steps_per_state)
                 self.publish_state()
@@ -455,10 +427,10 @@ class SimNode(Node):
                 self._late_cycles += 1
                 deadline = now
             ex.spin_once(timeout_sec=0.0)
-            while (remaining := deadline - time.monotonic()) > 0 and self.alive():
+            while (remaining := deadline - time.monotonic()) > 0 and alive():
                 ex.spin_once(timeout_sec=min(remaining, _WAIT_CHUNK_S))
 
-    def _run_lockstep(self, ex: SingleThreadedExecutor) -> None:
+    def _run_lockstep(self, ex: Executor, alive: Callable[[], bool]) -> None:
         """One control period per command. A command received while paused is kept (the sim already
         applies it, validated, as its latest command) and counts for the first period after the resume:
         the policy sent it for the paused instant and sends nothing more until the clock moves, so
@@ -467,21 +439,21 @@ class SimNode(Node):
         self.publish_state()  # the initial state, so a policy can start
         self.publish_clock()
         self._commands_in_period = 0
-        while self.alive():
+        while alive():
             idle_deadline = time.monotonic() + c.lockstep_idle_timeout
             repeat_at = time.monotonic() + _LOCKSTEP_REPEAT_S
             while (
                 (self._commands_in_period == 0 or sim.paused)
                 and not self._reset_pending_publish
                 and (remaining := idle_deadline - time.monotonic()) > 0
-                and self.alive()
+                and alive()
             ):
                 ex.spin_once(timeout_sec=min(remaining, _WAIT_CHUNK_S))
                 if time.monotonic() >= repeat_at and (self._commands_in_period == 0 or sim.paused):
                     repeat_at += _LOCKSTEP_REPEAT_S
                     self.repeat_state()  # best-effort sensor topics keep no history
                     self.publish_clock()
-            if not self.alive():
+            if not alive():
                 break
             if self._reset_pending_publish:  # show the reset state at once
                 self._reset_pending_publish = False
@@ -538,39 +510,10 @@ class SimNode(Node):
             self.viewer = None
 
 
-def _set_pose(pose: Pose, pos: np.ndarray, quat_wxyz: np.ndarray) -> None:
-    pose.position.x, pose.position.y, pose.position.z = float(pos[0]), float(pos[1]), float(pos[2])
-    pose.orientation.w, pose.orientation.x, pose.orientation.y, pose.orientation.z = (
-        float(v) for v in quat_wxyz
-    )
-
-
 def main(args: list[str] | None = None) -> int:
-    # Our own SIGINT/SIGTERM handling: the loop ends, then the node closes the
-    # video and shuts rclpy down itself (rclpy's handler would invalidate the
-    # context under a running spin_once).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _request_stop)
-    signal.signal(signal.SIGTERM, _request_stop)
-    node = None
-    try:
-        try:
-            node = SimNode()
-        except ConfigError as e:
-            print(f"[sim_node] FATAL: {e}", file=sys.stderr)
-            return 2
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        node.run(ex)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    # run_node's own SIGINT/SIGTERM handling ends the loop; close() then finishes the video (a
+    # killed ffmpeg leaves no MP4) before rclpy shuts down.
+    return run_node(SimNode, "sim_node", refused=(ConfigError,), args=args, spin=SimNode.spin)
 
 
 if __name__ == "__main__":

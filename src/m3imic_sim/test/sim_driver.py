@@ -7,6 +7,7 @@ sourced, built workspace and tests/rosutil.py (for the graph it runs in).
 import time
 
 import pytest
+from m3imic_ros.convert import seconds
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
@@ -35,10 +36,6 @@ def hold_command(q=None) -> JointCommand:
     )
 
 
-def t_of(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
 class Policy:
     """The test's stand-in for the policy node: commands out, state in."""
 
@@ -58,7 +55,7 @@ class Policy:
         self.node.create_subscription(SimStatus, "/sim/status", self.status.append, RELIABLE)
 
     def now(self) -> float:
-        return t_of(self.clock.clock) if self.clock else -1.0
+        return seconds(self.clock.clock) if self.clock else -1.0
 
     def wait_ready(self):
         ok = self.graph.spin_until(
@@ -74,11 +71,11 @@ class Policy:
 
     def state_at(self, t: float, timeout: float = 10.0) -> JointState:
         ok = self.graph.spin_until(
-            lambda: self.joint is not None and abs(t_of(self.joint.header.stamp) - t) < 1e-6,
+            lambda: self.joint is not None and abs(seconds(self.joint.header.stamp) - t) < 1e-6,
             timeout,
         )
         assert ok, (
-            f"no /joint_states stamped {t:.3f} (last {self.joint and t_of(self.joint.header.stamp)})"
+            f"no /joint_states stamped {t:.3f} (last {self.joint and seconds(self.joint.header.stamp)})"
         )
         return self.joint
 

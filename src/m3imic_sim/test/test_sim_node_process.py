@@ -17,7 +17,8 @@ rosutil = pytest.importorskip(
 )
 rosutil.require_workspace(("m3imic_msgs", "m3imic_sim"))
 
-from sim_driver import STARTUP_S, Policy, hold_command, t_of  # noqa: E402
+from m3imic_ros.convert import seconds  # noqa: E402
+from sim_driver import STARTUP_S, Policy, hold_command  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
 from m3imic_core import robot  # noqa: E402
@@ -97,11 +98,11 @@ def test_dropped_command_stream_leads_to_damping_within_the_timeout(ros_graph, s
     ok = ros_graph.spin_until(lambda: pol.status and pol.status[-1].mode == "DAMPING", 10.0)
     assert ok, "no switch to DAMPING after the command stream stopped"
     first = next(
-        s for s in pol.status if s.mode == "DAMPING" and t_of(s.header.stamp) > t_last - 0.5
+        s for s in pol.status if s.mode == "DAMPING" and seconds(s.header.stamp) > t_last - 0.5
     )
     # status is published at 10 Hz: it shows the switch at most one status period later
-    assert t_of(first.header.stamp) <= t_last + timeout + 0.1 + 0.1, (
-        t_of(first.header.stamp),
+    assert seconds(first.header.stamp) <= t_last + timeout + 0.1 + 0.1, (
+        seconds(first.header.stamp),
         t_last,
     )
     assert "DAMPING" in node.log_text()
@@ -186,7 +187,10 @@ def run_lockstep(ros_graph, start_node, name, commands):
         js = pol.step(c)
         states.append(np.concatenate([js.position, js.velocity, js.effort]))
         ros_graph.spin_until(
-            lambda: pol.imu is not None and t_of(pol.imu.header.stamp) == t_of(js.header.stamp), 5.0
+            lambda: (
+                pol.imu is not None and seconds(pol.imu.header.stamp) == seconds(js.header.stamp)
+            ),
+            5.0,
         )
         imu.append(
             [pol.imu.angular_velocity.x, pol.imu.angular_velocity.y, pol.imu.linear_acceleration.z]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from m3imic_core import pd, robot, rotations
+from m3imic_core import pd, robot
 from m3imic_sim.config import SimConfig
 from m3imic_sim.simulator import Mode, ResetError, Simulator
 
@@ -201,12 +201,6 @@ def test_pushes_change_the_base_velocity_at_the_interval():
     sim.step(int(0.25 * sim.cfg.physics_rate))
     assert sim.randomizer.pushes == 2
     assert any("push #2" in e for e in sim.pop_events())
-
-
-def test_quaternion_helpers_agree_with_mujoco():
-    # guard for the message boundary: xyzw <-> wxyz round trip
-    q = rotations.quat_normalize(np.array([0.9, 0.1, -0.2, 0.3]))
-    np.testing.assert_allclose(rotations.xyzw_to_wxyz(rotations.wxyz_to_xyzw(q)), q)
 
 
 def test_gantry_lowered_and_raised_at_run_time():

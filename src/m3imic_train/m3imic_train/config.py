@@ -11,7 +11,7 @@ from pathlib import Path
 
 import yaml
 
-from m3imic_train.env import EnvConfig, config_from_dict
+from m3imic_train.env_config import EnvConfig, config_from_dict
 
 NETWORK_SIZES = {
     "default": {"encoder": [512, 256, 128], "policy": [512, 256, 128]},

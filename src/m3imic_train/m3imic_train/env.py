@@ -15,106 +15,18 @@ runs, and returned as an rsl-rl ``TensorDict`` with the groups
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, fields
-
 import numpy as np
 import torch
 from tensordict import TensorDict
 
-from m3imic_core import layout, robot, tracking_metrics
 from m3imic_core import observations as obs
+from m3imic_core import robot, tracking_metrics
 from m3imic_core import torch_rotations as tr
 from m3imic_train import terms
-from m3imic_train.curriculum import CurriculumConfig, FailureCurriculum
+from m3imic_train.curriculum import FailureCurriculum
+from m3imic_train.env_config import EnvConfig
 from m3imic_train.motion_library import MotionLibrary
 from m3imic_train.physics import BACKENDS, PhysicsBackend, Randomization, make_backend
-
-
-@dataclass
-class ResetNoise:
-    """Uniform noise on the reference state used for reset.
-
-    Pose noise: the method's values. Root-velocity noise: BeyondMimic's and the authors' (the
-    method's paper gives none); a robot reset at exactly the reference's speed never learns to
-    catch up with a reference that is faster than it is, which is the start-from-rest case.
-    """
-
-    xy: float = 0.05  # m
-    z: float = 0.01  # m
-    roll_pitch: float = 0.1  # rad
-    yaw: float = 0.2  # rad
-    joints: float = 0.1  # rad
-    lin_xy: float = 0.5  # m/s, world frame
-    lin_z: float = 0.2  # m/s
-    ang_roll_pitch: float = 0.52  # rad/s
-    ang_yaw: float = 0.78  # rad/s
-
-    @classmethod
-    def off(cls) -> ResetNoise:
-        return cls(**{f.name: 0.0 for f in fields(cls)})
-
-
-@dataclass
-class PushConfig:
-    interval_s: tuple[float, float] = (1.0, 3.0)
-    lin_xy: float = 0.5  # m/s
-    lin_z: float = 0.2
-    ang_roll_pitch: float = 0.52  # rad/s
-    ang_yaw: float = 0.78
-
-
-@dataclass
-class EnvConfig:
-    num_envs: int = 64
-    #: physics: ``rollout`` (mujoco.rollout threads, CPU) or ``warp`` (MuJoCo Warp on the learner's device)
-    physics_backend: str = "rollout"
-    nthread: int = 2  # rollout worker threads
-    seed: int = 0
-    episode_length_s: float = robot.EPISODE_LENGTH_S
-    #: domain randomisation (friction, masses, CoM, default-pose offsets, pushes)
-    randomize: bool = True
-    observation_noise: bool = True
-    default_joint_offset: float = 0.01  # rad
-    #: clamp position targets, as the policy node does before it commands them (the deployed
-    #: action -> target map; off only to reproduce the first locomotion runs)
-    clamp_targets: bool = True
-    #: to which range (``robot.TARGET_LIMITS``): "soft" (90 % of the joint range: caps the torque
-    #: toward a limit) or "hard"; the artifact records it and the policy node clamps to the same
-    target_limits: str = "soft"
-    reset_noise: ResetNoise = field(default_factory=ResetNoise)
-    pushes: PushConfig = field(default_factory=PushConfig)
-    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
-    terminations: terms.TerminationConfig = field(default_factory=terms.TerminationConfig)
-    reward_weights: dict[str, float] = field(
-        default_factory=lambda: {k: w for k, (_, w, _) in terms.REWARD_TERMS.items()}
-    )
-    #: kernel widths of the exp(-err/σ²) terms (m, rad, m/s, rad/s); the method's by default
-    reward_sigmas: dict[str, float] = field(
-        default_factory=lambda: {k: sg for k, (_, _, sg) in terms.REWARD_TERMS.items() if sg > 0.0}
-    )
-
-    def evaluation(self) -> EnvConfig:
-        """The same task with curriculum, randomisation, noise and pushes off."""
-        c = EnvConfig(**{**asdict(self)})
-        c.reset_noise = ResetNoise.off()
-        c.pushes = PushConfig(**asdict(self.pushes))
-        c.curriculum = CurriculumConfig(**{**asdict(self.curriculum), "enabled": False})
-        c.terminations = terms.TerminationConfig(**asdict(self.terminations))
-        c.randomize = False
-        c.observation_noise = False
-        c.default_joint_offset = 0.0
-        return c
-
-
-def config_from_dict(d: dict) -> EnvConfig:
-    d = dict(d)
-    d["reset_noise"] = ResetNoise(**d.get("reset_noise", {}))
-    d["pushes"] = PushConfig(
-        **{k: tuple(v) if isinstance(v, list) else v for k, v in d.get("pushes", {}).items()}
-    )
-    d["curriculum"] = CurriculumConfig(**d.get("curriculum", {}))
-    d["terminations"] = terms.TerminationConfig(**d.get("terminations", {}))
-    return EnvConfig(**d)
 
 
 def _canonical(device) -> torch.device:
@@ -500,4 +412,4 @@ class M3imicEnv:
             self.backend.close()
 
 
-__all__ = ["M3imicEnv", "EnvConfig", "ResetNoise", "PushConfig", "config_from_dict", "layout"]
+__all__ = ["M3imicEnv"]

@@ -54,7 +54,8 @@ import torch
 
 from m3imic_core import artifact, layout, tracking_metrics
 from m3imic_train import terms
-from m3imic_train.env import EnvConfig, M3imicEnv
+from m3imic_train.env import M3imicEnv
+from m3imic_train.env_config import EnvConfig
 from m3imic_train.motion_library import MotionLibrary
 
 ANCHOR = tracking_metrics.ANCHOR

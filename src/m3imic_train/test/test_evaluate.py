@@ -126,7 +126,7 @@ def test_failed_episodes_say_why(tiny):
     reason, each successful one none, and the counts add up to the failures."""
 
     from m3imic_train import terms
-    from m3imic_train.env import EnvConfig
+    from m3imic_train.env_config import EnvConfig
     from m3imic_train.motion_library import MotionLibrary
 
     lib = MotionLibrary.from_folder(tiny, split=None)
@@ -201,7 +201,8 @@ def test_even_segments_spread_starts_over_every_segment():
 
 
 def test_even_starts_put_episodes_on_every_clip_in_proportion(tiny):
-    from m3imic_train.env import EnvConfig, M3imicEnv
+    from m3imic_train.env import M3imicEnv
+    from m3imic_train.env_config import EnvConfig
     from m3imic_train.motion_library import MotionLibrary
 
     lib = MotionLibrary.from_folder(tiny, split=None)

@@ -20,7 +20,8 @@ pytest.importorskip("warp", reason="warp-lang is not installed (requirements/loc
 pytest.importorskip("mujoco_warp", reason="mujoco-warp is not installed (requirements/lock.txt)")
 
 from m3imic_train import physics, train  # noqa: E402
-from m3imic_train.env import EnvConfig, M3imicEnv  # noqa: E402
+from m3imic_train.env import M3imicEnv  # noqa: E402
+from m3imic_train.env_config import EnvConfig  # noqa: E402
 from m3imic_train.motion_library import MotionLibrary  # noqa: E402
 
 STEPS = 60

@@ -10,7 +10,8 @@ from training_fixtures import make_tiny_dataset
 from m3imic_core import layout, robot
 from m3imic_train import terms
 from m3imic_train.curriculum import CurriculumConfig, FailureCurriculum
-from m3imic_train.env import EnvConfig, M3imicEnv
+from m3imic_train.env import M3imicEnv
+from m3imic_train.env_config import EnvConfig
 from m3imic_train.motion_library import DatasetError, MotionLibrary
 
 
@@ -268,7 +269,7 @@ def test_unknown_target_limits_are_refused(tmp_path):
 def test_reset_root_velocity_noise(dataset):
     """Resets draw the root velocity around the reference's (BeyondMimic's ranges), so the policy sees
     being slower or faster than its reference; the evaluation turns it off."""
-    from m3imic_train.env import ResetNoise
+    from m3imic_train.env_config import ResetNoise
 
     lib = MotionLibrary.from_folder(dataset, split=None)
     noise = ResetNoise(**{**vars(ResetNoise.off()), "lin_xy": 0.5, "lin_z": 0.2})

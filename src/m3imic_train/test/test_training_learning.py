@@ -12,7 +12,8 @@ from m3imic_core.numpy_policy import NumpyPolicy
 from m3imic_train import export, train
 from m3imic_train.algorithm import AutoencoderLossWeights, autoencoder_losses
 from m3imic_train.config import TrainConfig
-from m3imic_train.env import EnvConfig, M3imicEnv
+from m3imic_train.env import M3imicEnv
+from m3imic_train.env_config import EnvConfig
 from m3imic_train.models import MultiModalAutoencoder
 from m3imic_train.motion_library import MotionLibrary
 

@@ -15,25 +15,23 @@ sends (rclpy is used from one thread only).
 from __future__ import annotations
 
 import queue
-import signal
 import sys
 import time
 
 import numpy as np
-import rclpy
+from m3imic_ros.convert import pose_arrays
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import ReferenceRejected, first_ee_frame, first_robot_frame
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool, Trigger
 
 from m3imic_core import robot
 from m3imic_core.kinematic_pose import PoseError
 from m3imic_core.parameters import unknown_parameters_error
-from m3imic_core.rotations import xyzw_to_wxyz
 from m3imic_msgs.msg import (
     EndEffectorReference,
     HumanPoseReference,
@@ -54,24 +52,10 @@ PARAMETERS = {
 MODALITIES = ("robot", "human", "ee")
 _SENSOR = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 _LATEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE)
-_stop = False
 
 
 class ParameterError(ValueError):
     pass
-
-
-def _request_stop(signum, frame) -> None:  # noqa: ARG001
-    global _stop
-    _stop = True
-
-
-def _xyz(p) -> np.ndarray:
-    return np.array([p.x, p.y, p.z], dtype=np.float64)
-
-
-def _wxyz(o) -> np.ndarray:
-    return xyzw_to_wxyz(np.array([o.x, o.y, o.z, o.w], dtype=np.float64))
 
 
 def _fields(msg, names: tuple[str, ...]) -> dict:
@@ -187,39 +171,24 @@ class ViewerNode(Node):
 
     def _on_base(self, msg: Odometry) -> None:
         try:
-            self.state.set_base(_xyz(msg.pose.pose.position), _wxyz(msg.pose.pose.orientation))
+            self.state.set_base(*pose_arrays(msg.pose.pose))
         except PoseError as e:
             return self._drop("base pose", str(e))
         self.gate.offer()
 
     def _on_robot_ref(self, msg: RobotReference) -> None:
-        if not msg.frames:
-            return self._drop("/reference/robot", "no frames")
-        f = msg.frames[0]
         try:
             self.state.set_robot_reference(
-                _xyz(f.root_pose.position),
-                _wxyz(f.root_pose.orientation),
-                list(msg.joint_names),
-                np.asarray(f.positions, dtype=np.float64),
-                msg.frame_index / robot.MOTION_FPS,
+                *first_robot_frame(msg), msg.frame_index / robot.MOTION_FPS
             )
-        except (PoseError, ValueError) as e:
+        except (PoseError, ReferenceRejected, ValueError) as e:
             return self._drop("/reference/robot", str(e))
         self.gate.offer()
 
     def _on_ee_ref(self, msg: EndEffectorReference) -> None:
-        if not msg.frames:
-            return self._drop("/reference/ee", "no frames")
-        f = msg.frames[0]
         try:
-            self.state.set_ee_reference(
-                [_xyz(p.position) for p in f.poses],
-                [_wxyz(p.orientation) for p in f.poses],
-                _wxyz(f.root_orientation),
-                msg.frame_index / robot.MOTION_FPS,
-            )
-        except (PoseError, ValueError) as e:
+            self.state.set_ee_reference(*first_ee_frame(msg), msg.frame_index / robot.MOTION_FPS)
+        except (PoseError, ReferenceRejected, ValueError) as e:
             return self._drop("/reference/ee", str(e))
         self.gate.offer()
 
@@ -285,29 +254,7 @@ class ViewerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _request_stop)
-    signal.signal(signal.SIGTERM, _request_stop)
-    node = None
-    try:
-        try:
-            node = ViewerNode()
-        except (ParameterError, OSError) as e:
-            print(f"[viewer_node] FATAL: {e}", file=sys.stderr)
-            return 2
-        ex = SingleThreadedExecutor()
-        ex.add_node(node)
-        while not _stop and rclpy.ok():
-            ex.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+    return run_node(ViewerNode, "viewer_node", refused=(ParameterError, OSError), args=args)
 
 
 if __name__ == "__main__":

@@ -1,4 +1,8 @@
-"""pytest fixtures for the workspace-level (process-level) ROS 2 tests.
+"""pytest fixtures of every test folder: ``tests/`` and each package's ``src/<pkg>/test/``.
+
+The repository root is the rootdir of every pytest run here (pyproject.toml
+declares ``[tool.pytest.ini_options]``; colcon runs pytest inside each
+package), so this file is loaded for all of them: one implementation.
 
 Fixtures
 --------
@@ -9,22 +13,24 @@ ros_graph       rosutil.RosGraph on that domain (rclpy context + executor);
 start_node      factory: start_node(pkg, exe, parameters=..., remappings=...)
                 -> rosutil.NodeProcess on the same domain, logs in tmp_path;
                 all are stopped at teardown and their logs printed on failure
+shared_data     the real motion data beside the project ($M3IMIC_SHARED_DATA,
+                default ../shared/data; never copied into it), or a skip
 
 See tests/rosutil.py and the "Writing tests" section of README.md.
 """
 
+import os
 import sys
 from pathlib import Path
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT / "tests"))
 import rosutil  # noqa: E402
 
-
-def pytest_configure(config):
-    # rosidl's parser imports lark, which imports deprecated sre_* modules
-    config.addinivalue_line("filterwarnings", "ignore:module 'sre_:DeprecationWarning")
+#: real motion data beside the project (never copied into it)
+SHARED_DATA = Path(os.environ.get("M3IMIC_SHARED_DATA", ROOT / ".." / "shared" / "data")).resolve()
 
 
 @pytest.hookimpl(tryfirst=True, hookwrapper=True)
@@ -67,3 +73,10 @@ def start_node(request, ros_domain, tmp_path):
         rc = proc.stop()
         if failed:
             sys.stdout.write(f"\n----- log of {proc.name} (exit {rc}) -----\n{proc.log_text()}\n")
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"shared motion data not found at {SHARED_DATA} (set M3IMIC_SHARED_DATA)")
+    return SHARED_DATA
