@@ -8,6 +8,8 @@
   <license>Apache-2.0</license>
 
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -18,6 +20,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <!-- launch/sim_stack.launch.py starts their nodes -->
+  <exec_depend>m3imic_sim</exec_depend>
+  <exec_depend>m3imic_reference</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -17,7 +17,7 @@ import sys
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from m3imic_ros.node_main import run_node
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
+from m3imic_ros.parameters import declare_table
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -28,7 +28,6 @@ from std_srvs.srv import SetBool
 from m3imic_bridge.bridge import Bridge, Mode
 from m3imic_bridge.config import BridgeConfig, ConfigError, parameter_table
 from m3imic_core import g1_lowlevel as ll
-from m3imic_core.parameters import unknown_parameters_error
 from m3imic_msgs.msg import JointCommand
 from m3imic_ros import convert
 from unitree_hg.msg import LowCmd, LowState, MotorCmd
@@ -86,20 +85,7 @@ class BridgeNode(Node):
 
     # --------------------------------------------------------------- params
     def _declare_config(self) -> BridgeConfig:
-        values = {}
-        for name, default, description, (lo, hi), choices in parameter_table():
-            d = ParameterDescriptor(name=name, description=description, read_only=True)
-            if choices:
-                d.additional_constraints = "one of: " + ", ".join(choices)
-            if isinstance(default, float) and lo is not None:
-                d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-            try:
-                values[name] = self.declare_parameter(name, default, d).value
-            except Exception as e:  # rclpy raises several types for range / type problems
-                raise ConfigError(f"parameter '{name}': {e}") from e
-        unknown = unknown_parameters_error(getattr(self, "_parameter_overrides", {}) or {}, values)
-        if unknown:
-            raise ConfigError(unknown)
+        values = declare_table(self, parameter_table(), ConfigError)
         return BridgeConfig(**values).validate()
 
     # --------------------------------------------------------------- clock

@@ -118,13 +118,14 @@ def robot_reference_msg(
 
     joint_pos = np.atleast_2d(joint_pos)
     root_pos = np.tile([0.0, 0.0, robot.DEFAULT_ROOT_HEIGHT], (len(joint_pos), 1))
-    return references.robot_reference(
+    return references.encode_reference(
+        "robot",
         stamp,
         frame_index,
-        joint_pos,
-        root_pos,
-        _root_quats(root_quat, len(joint_pos)),
-        joint_names=joint_names,
+        names=joint_names,
+        joint_pos=joint_pos,
+        root_pos=root_pos,
+        root_quat=_root_quats(root_quat, len(joint_pos)),
     )
 
 
@@ -143,8 +144,13 @@ def human_reference_msg(
     if root_quat_smplx is None:
         upright = rot.matrix_to_quat(references.SMPLX_CANONICAL_TO_ZUP)
         root_quat_smplx = np.tile(upright, (len(pose_body), 1))
-    return references.human_reference(
-        stamp, frame_index, pose_body, np.atleast_2d(root_quat_smplx), joint_names=joint_names
+    return references.encode_reference(
+        "human",
+        stamp,
+        frame_index,
+        names=joint_names,
+        pose_body=pose_body,
+        root_quat=np.atleast_2d(root_quat_smplx),
     )
 
 
@@ -162,13 +168,14 @@ def ee_reference_msg(
     k = len(robot.END_EFFECTOR_BODIES)
     ee_pos = np.asarray(ee_pos, dtype=np.float64).reshape(-1, k, 3)
     ee_quat = np.asarray(ee_quat, dtype=np.float64).reshape(-1, k, 4)
-    return references.ee_reference(
+    return references.encode_reference(
+        "ee",
         stamp,
         frame_index,
-        ee_pos,
-        ee_quat,
-        _root_quats(root_quat, len(ee_pos)),
-        link_names=link_names,
+        names=link_names,
+        ee_pos=ee_pos,
+        ee_quat=ee_quat,
+        root_quat=_root_quats(root_quat, len(ee_pos)),
     )
 
 

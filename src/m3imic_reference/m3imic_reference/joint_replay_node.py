@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from m3imic_ros.node_main import run_node
-from m3imic_ros.references import robot_reference
+from m3imic_ros.references import encode_reference
 
 from m3imic_core import motion, robot
 from m3imic_msgs.msg import RobotReference
@@ -73,13 +73,14 @@ class JointReplayNode(ClipPlayerNode):
     def build_message(self, cursors, stamp_msg, frame_index) -> RobotReference:
         q = np.stack([self.items[c.clip].joint_pos[c.frame] for c in cursors])
         roots = [self.timeline.root_pose(c) for c in cursors]
-        return robot_reference(
+        return encode_reference(
+            "robot",
             stamp_msg,
             frame_index,
-            q,
-            np.stack([p for p, _ in roots]),
-            np.stack([r for _, r in roots]),
-            self.frame_id,
+            frame_id=self.frame_id,
+            joint_pos=q,
+            root_pos=np.stack([p for p, _ in roots]),
+            root_quat=np.stack([r for _, r in roots]),
         )
 
 

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
 from m3imic_ros.node_main import run_node
-from m3imic_ros.references import ee_reference, reference_status
+from m3imic_ros.references import encode_reference, reference_status
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
@@ -97,7 +97,15 @@ class MocapEeNode(ClipPlayerNode):
         pos = np.stack([self.items[c.clip].ee_pos[c.frame] for c in cursors])
         quat = np.stack([self.items[c.clip].ee_quat[c.frame] for c in cursors])
         root = np.stack([self.timeline.root_pose(c)[1] for c in cursors])
-        return ee_reference(stamp_msg, frame_index, pos, quat, root, self.frame_id)
+        return encode_reference(
+            "ee",
+            stamp_msg,
+            frame_index,
+            frame_id=self.frame_id,
+            ee_pos=pos,
+            ee_quat=quat,
+            root_quat=root,
+        )
 
     # ------------------------------------------------------------ live mode
     def _setup_live(self) -> None:
@@ -276,13 +284,14 @@ class MocapEeNode(ClipPlayerNode):
         if index <= self._last_index:
             index = self._last_index + 1
         self._last_index = index
-        msg = ee_reference(
+        msg = encode_reference(
+            "ee",
             stamp(self),
             index,
-            w.ee_pos,
-            w.ee_quat,
-            self.aligner.alignment.rotate(w.root_quat),
-            self.frame_id,
+            frame_id=self.frame_id,
+            ee_pos=w.ee_pos,
+            ee_quat=w.ee_quat,
+            root_quat=self.aligner.alignment.rotate(w.root_quat),
         )
         msg.source_latency = max(0.0, now - w.sample_time)  # input age + preview delay
         self.pub.publish(msg)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from m3imic_ros.node_main import run_node
-from m3imic_ros.references import human_reference
+from m3imic_ros.references import encode_reference
 
 from m3imic_msgs.msg import HumanPoseReference
 from m3imic_reference import amass, windows
@@ -47,7 +47,9 @@ class SmplxNode(ClipPlayerNode):
     def build_message(self, cursors, stamp_msg, frame_index) -> HumanPoseReference:
         pb = np.stack([self.items[c.clip].pose_body_aa[c.frame] for c in cursors])
         root = np.stack([self.timeline.root_pose(c)[1] for c in cursors])
-        return human_reference(stamp_msg, frame_index, pb, root, self.frame_id)
+        return encode_reference(
+            "human", stamp_msg, frame_index, frame_id=self.frame_id, pose_body=pb, root_quat=root
+        )
 
 
 def main(args=None) -> int:

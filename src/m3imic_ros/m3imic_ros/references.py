@@ -1,8 +1,9 @@
 """The reference messages (``m3imic_msgs``) <-> windows of NumPy arrays.
 
-Encoders build ``RobotReference`` / ``HumanPoseReference`` /
-``EndEffectorReference`` / ``ReferenceStatus`` from arrays (the reference
-nodes, the tests). :func:`decode_reference` is the one decoder: it checks
+:func:`encode_reference` builds ``RobotReference`` / ``HumanPoseReference`` /
+``EndEffectorReference`` from arrays, :func:`reference_status` the
+``ReferenceStatus`` of a clip (the reference nodes, the tests).
+:func:`decode_reference` is the one decoder: it checks
 what makes a message structurally usable (docs/interfaces.md) and returns a
 :class:`ReferenceWindow` in the stack's conventions; the policy node adds its
 own acceptance limits on top (:mod:`m3imic_controller.reference_inputs`).
@@ -115,74 +116,60 @@ def smplx_root_to_pelvis(q_root_wxyz: np.ndarray) -> np.ndarray:
 
 
 # ----------------------------------------------------------------- encode
-def _header(msg, stamp: Time | float, frame_id: str, frame_index: int) -> None:
-    msg.header.stamp = stamp if isinstance(stamp, Time) else convert.time_msg(stamp)
-    msg.header.frame_id = frame_id
-    msg.frame_index = int(frame_index)
-    msg.frame_dt = layout.FRAME_DT
-
-
-def robot_reference(
-    stamp: Time | float,
-    frame_index: int,
-    joint_pos: np.ndarray,
-    root_pos: np.ndarray,
-    root_quat: np.ndarray,
-    frame_id: str = "world",
-    joint_names: Sequence[str] = robot.JOINT_NAMES,
-) -> RobotReference:
-    """(K, 29) joints, (K, 3) root positions, (K, 4 wxyz) root orientations -> RobotReference."""
-    msg = RobotReference()
-    _header(msg, stamp, frame_id, frame_index)
-    msg.joint_names = list(joint_names)
-    msg.frames = [
+def _robot_frames(joint_pos, root_pos, root_quat) -> list[RobotJointFrame]:
+    return [
         RobotJointFrame(positions=[float(v) for v in q], root_pose=convert.pose_msg(p, r))
         for q, p, r in zip(joint_pos, root_pos, root_quat)
     ]
-    return msg
 
 
-def human_reference(
-    stamp: Time | float,
-    frame_index: int,
-    pose_body: np.ndarray,
-    root_quat: np.ndarray,
-    frame_id: str = "world",
-    joint_names: Sequence[str] = layout.SMPLX_BODY_JOINTS,
-) -> HumanPoseReference:
-    """(K, 21, 3) axis-angle, (K, 4 wxyz) SMPL-X root orientations -> HumanPoseReference."""
-    msg = HumanPoseReference()
-    _header(msg, stamp, frame_id, frame_index)
-    msg.joint_names = list(joint_names)
-    msg.frames = [
+def _human_frames(pose_body, root_quat) -> list[HumanPoseFrame]:
+    return [
         HumanPoseFrame(
             body_pose=[convert.vector3_msg(a) for a in pb], root_orientation=convert.quat_msg(r)
         )
         for pb, r in zip(pose_body, root_quat)
     ]
-    return msg
 
 
-def ee_reference(
-    stamp: Time | float,
-    frame_index: int,
-    ee_pos: np.ndarray,
-    ee_quat: np.ndarray,
-    root_quat: np.ndarray,
-    frame_id: str = "world",
-    link_names: Sequence[str] = robot.END_EFFECTOR_BODIES,
-) -> EndEffectorReference:
-    """(K, 5, 3) / (K, 5, 4 wxyz) root-frame poses, (K, 4) world root orientation -> EndEffectorReference."""
-    msg = EndEffectorReference()
-    _header(msg, stamp, frame_id, frame_index)
-    msg.link_names = list(link_names)
-    msg.frames = [
+def _ee_frames(ee_pos, ee_quat, root_quat) -> list[EndEffectorFrame]:
+    return [
         EndEffectorFrame(
             poses=[convert.pose_msg(p, q) for p, q in zip(fp, fq)],
             root_orientation=convert.quat_msg(r),
         )
         for fp, fq, r in zip(ee_pos, ee_quat, root_quat)
     ]
+
+
+_FRAMES = {"robot": _robot_frames, "human": _human_frames, "ee": _ee_frames}
+
+
+def encode_reference(
+    modality: str,
+    stamp: Time | float,
+    frame_index: int,
+    *,
+    frame_id: str = "world",
+    names: Sequence[str] | None = None,
+    **arrays: np.ndarray,
+):
+    """Frames as arrays -> the modality's reference message (the inverse of :func:`decode_reference`).
+
+    ``arrays`` are named as the :class:`ReferenceWindow` fields, K frames each,
+    quaternions wxyz: robot ``joint_pos`` (K, 29), ``root_pos`` (K, 3),
+    ``root_quat`` (K, 4); human ``pose_body`` (K, 21, 3) axis-angle and the
+    SMPL-X ``root_quat`` (K, 4); ee ``ee_pos`` (K, 5, 3), ``ee_quat`` (K, 5, 4)
+    in the root frame and the world ``root_quat`` (K, 4). ``names`` defaults to
+    the stack's joint / link names in their order.
+    """
+    field, expected, _ = NAMES[modality]
+    msg = MESSAGE_TYPES[modality](frames=_FRAMES[modality](**arrays))
+    msg.header.stamp = stamp if isinstance(stamp, Time) else convert.time_msg(stamp)
+    msg.header.frame_id = frame_id
+    msg.frame_index = int(frame_index)
+    msg.frame_dt = layout.FRAME_DT
+    setattr(msg, field, list(expected if names is None else names))
     return msg
 
 

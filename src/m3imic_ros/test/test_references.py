@@ -22,20 +22,28 @@ def robot_msg(n=3, stamp=1.5):
     q = RNG.uniform(-0.5, 0.5, size=(n, 29))
     rp = RNG.normal(size=(n, 3))
     rq = rot.quat_normalize(RNG.normal(size=(n, 4)))
-    return refs.robot_reference(stamp, 7, q, rp, rq), (q, rp, rq)
+    return refs.encode_reference("robot", stamp, 7, joint_pos=q, root_pos=rp, root_quat=rq), (
+        q,
+        rp,
+        rq,
+    )
 
 
 def human_msg(n=10):
     aa = RNG.normal(scale=0.5, size=(n, 21, 3))
     rq = rot.quat_normalize(RNG.normal(size=(n, 4)))
-    return refs.human_reference(2.0, 0, aa, rq), (aa, rq)
+    return refs.encode_reference("human", 2.0, 0, pose_body=aa, root_quat=rq), (aa, rq)
 
 
 def ee_msg(n=4):
     pos = RNG.uniform(-0.5, 0.5, size=(n, 5, 3))
     quat = rot.quat_normalize(RNG.normal(size=(n, 5, 4)))
     rq = rot.quat_normalize(RNG.normal(size=(n, 4)))
-    return refs.ee_reference(3.0, 0, pos, quat, rq), (pos, quat, rq)
+    return refs.encode_reference("ee", 3.0, 0, ee_pos=pos, ee_quat=quat, root_quat=rq), (
+        pos,
+        quat,
+        rq,
+    )
 
 
 def same_rotation(a, b):
@@ -74,23 +82,32 @@ def test_ee_round_trip_and_names_mapped_by_name():
     same_rotation(w.ee_quat[:4], quat)
     same_rotation(w.root_quat[:4], rq)
     perm = [4, 2, 0, 1, 3]
-    shuffled = refs.ee_reference(
+    shuffled = refs.encode_reference(
+        "ee",
         3.0,
         0,
-        pos[:, perm],
-        quat[:, perm],
-        rq,
-        link_names=[robot.END_EFFECTOR_BODIES[i] for i in perm],
+        names=[robot.END_EFFECTOR_BODIES[i] for i in perm],
+        ee_pos=pos[:, perm],
+        ee_quat=quat[:, perm],
+        root_quat=rq,
     )
     np.testing.assert_array_equal(decode_reference("ee", shuffled).ee_pos, w.ee_pos)
 
 
 def test_robot_joints_mapped_by_name():
     q = np.arange(29, dtype=float)[None] / 100
-    msg = refs.robot_reference(
-        0.0, 0, q[:, ::-1], np.zeros((1, 3)), ID[None], joint_names=robot.JOINT_NAMES[::-1]
+    msg = refs.encode_reference(
+        "robot",
+        0.0,
+        0,
+        names=robot.JOINT_NAMES[::-1],
+        joint_pos=q[:, ::-1],
+        root_pos=np.zeros((1, 3)),
+        root_quat=ID[None],
     )
     np.testing.assert_array_equal(decode_reference("robot", msg).joint_pos[0], q[0])
+    with pytest.raises(TypeError, match="pose_body"):  # arrays of another modality
+        refs.encode_reference("robot", 0.0, 0, pose_body=np.zeros((1, 21, 3)), root_quat=ID[None])
 
 
 def _break(modality, how):

@@ -24,8 +24,8 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose
 from m3imic_ros.node_main import run_node
+from m3imic_ros.parameters import declare_table
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
 from rclpy.node import Node
@@ -37,7 +37,6 @@ from std_srvs.srv import SetBool
 import m3imic_sim  # noqa: F401  (sets MUJOCO_GL before mujoco is imported)
 from m3imic_core import robot
 from m3imic_core.command_check import to_joint_command
-from m3imic_core.parameters import unknown_parameters_error
 from m3imic_core.pd import CommandError
 from m3imic_msgs.msg import BodyPoses, JointCommand, SimStatus
 from m3imic_msgs.srv import ResetRobot
@@ -74,25 +73,6 @@ _LOCKSTEP_REPEAT_S = 0.5
 # Paused realtime sim: state and /clock again every this many wall seconds (the policy's
 # state_timeout is on the same frozen clock, so the rate only bounds start-up latency).
 _PAUSED_REPEAT_S = 0.05
-
-
-def _descriptor(name: str, default, description: str, rng, choices) -> ParameterDescriptor:
-    d = ParameterDescriptor(name=name, description=description, read_only=True)
-    lo, hi = rng
-    if choices:
-        d.additional_constraints = "one of: " + ", ".join(choices)
-    if lo is not None and isinstance(default, bool) is False:
-        if isinstance(default, float):
-            d.floating_point_range = [
-                FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)
-            ]
-        elif isinstance(default, int):
-            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
-        elif isinstance(default, list):
-            d.additional_constraints = f"[lo, hi], each in [{lo:g}, {hi:g}]"
-    if isinstance(default, list):
-        d.type = ParameterType.PARAMETER_DOUBLE_ARRAY
-    return d
 
 
 class SimNode(Node):
@@ -168,16 +148,7 @@ class SimNode(Node):
 
     # ---------------------------------------------------------------- params
     def _declare_config(self) -> SimConfig:
-        values = {}
-        for name, default, description, rng, choices in parameter_table():
-            desc = _descriptor(name, default, description, rng, choices)
-            try:
-                values[name] = self.declare_parameter(name, default, desc).value
-            except Exception as e:  # rclpy raises several types for range / type problems
-                raise ConfigError(f"parameter '{name}': {e}") from e
-        unknown = unknown_parameters_error(getattr(self, "_parameter_overrides", {}) or {}, values)
-        if unknown:
-            raise ConfigError(unknown)
+        values = declare_table(self, parameter_table(), ConfigError)
         values["dr_friction_scale"] = list(values["dr_friction_scale"])
         values["dr_mass_scale"] = list(values["dr_mass_scale"])
         return SimConfig(**values).validate()
