@@ -67,7 +67,6 @@ def replay(modality: str, duration: float, prio: int = 0) -> None:
     if prio > 0:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
     import rclpy
-    from m3imic_ros.references import MESSAGE_TYPES, SMPLX_CANONICAL_TO_ZUP
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
 
@@ -76,6 +75,7 @@ def replay(modality: str, duration: float, prio: int = 0) -> None:
     from m3imic_core import layout, motion, robot
     from m3imic_core import rotations as rot
     from m3imic_ros import convert
+    from m3imic_ros.references import MESSAGE_TYPES, SMPLX_CANONICAL_TO_ZUP
 
     clip = motion.load_clip(motion.default_clip_path()).resample(robot.MOTION_FPS)
     T = clip.num_frames
@@ -202,11 +202,11 @@ def bare_timer(duration: float, out: str, prio: int = 0) -> None:
 
     if prio > 0:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-    from m3imic_ros.convert import clock_seconds
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu, JointState
 
     from m3imic_controller import thread_stats
+    from m3imic_ros.convert import clock_seconds
 
     rclpy.init()
     node = rclpy.create_node("bench_bare_timer")

@@ -38,11 +38,10 @@ rosutil.require_workspace(
 )
 
 
-from m3imic_ros.convert import set_time  # noqa: E402
-from m3imic_ros.message_fields import set_message_fields  # noqa: E402  (`ros2 topic pub` YAML)
-
 from m3imic_bringup.stack import StackConfig, StackRun  # noqa: E402
 from m3imic_core import robot  # noqa: E402
+from m3imic_ros.convert import set_time  # noqa: E402
+from m3imic_ros.message_fields import set_message_fields  # noqa: E402  (`ros2 topic pub` YAML)
 
 REPO = Path(__file__).resolve().parents[1]
 LO, HI = robot.SOFT_JOINT_LIMITS[:, 0], robot.SOFT_JOINT_LIMITS[:, 1]

@@ -16,8 +16,6 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from m3imic_ros.node_main import run_node
-from m3imic_ros.parameters import declare_table
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -30,6 +28,8 @@ from m3imic_bridge.config import BridgeConfig, ConfigError, parameter_table
 from m3imic_core import g1_lowlevel as ll
 from m3imic_msgs.msg import JointCommand
 from m3imic_ros import convert
+from m3imic_ros.node_main import run_node
+from m3imic_ros.parameters import declare_table
 from unitree_hg.msg import LowCmd, LowState, MotorCmd
 
 # The robot's streams: reliable, as Unitree's own ROS 2 examples subscribe and publish them.

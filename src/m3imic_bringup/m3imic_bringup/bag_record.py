@@ -20,13 +20,13 @@ import sys
 import time
 from pathlib import Path
 
-from m3imic_ros.message_fields import message_type
-from m3imic_ros.node_main import run_node
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from m3imic_core.parameters import unknown_parameters_error
+from m3imic_ros.message_fields import message_type
+from m3imic_ros.node_main import run_node
 
 from .bag import BagError, BagWriter, typestore
 

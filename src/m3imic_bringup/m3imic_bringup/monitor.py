@@ -50,7 +50,6 @@ class Monitor:
 
     def __init__(self, context, recorder: TrackingRecorder, modality: str) -> None:
         import rclpy
-        from m3imic_ros.references import MESSAGE_TYPES
         from nav_msgs.msg import Odometry
         from rclpy.parameter import Parameter
         from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -66,6 +65,7 @@ class Monitor:
             SimStatus,
         )
         from m3imic_msgs.srv import ResetRobot
+        from m3imic_ros.references import MESSAGE_TYPES
 
         self.rec = recorder
         self.node = n = rclpy.create_node(

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from m3imic_ros.convert import set_time
 
 from m3imic_msgs.msg import JointCommand
+from m3imic_ros.convert import set_time
 
 
 class CommandMessage:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 import torch
-from m3imic_ros.references import ReferenceWindow
 
 from m3imic_controller.state_inputs import RobotState
 from m3imic_core import layout, robot
 from m3imic_core import observations as obs
+from m3imic_ros.references import ReferenceWindow
 
 DTYPE = torch.float32
 _DEFAULT = robot.DEFAULT_JOINT_POS  # the artifact's default pose equals it (validated on load)

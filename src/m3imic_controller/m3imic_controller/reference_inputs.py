@@ -24,10 +24,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from m3imic_ros.convert import stamp_seconds
-from m3imic_ros.references import ReferenceRejected, ReferenceWindow, decode_reference
 
 from m3imic_core import layout, robot
+from m3imic_ros.convert import stamp_seconds
+from m3imic_ros.references import ReferenceRejected, ReferenceWindow, decode_reference
 
 
 @dataclass(frozen=True)

@@ -20,10 +20,10 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
-from m3imic_ros.references import ReferenceWindow
 
 from m3imic_controller.state_inputs import RobotState
 from m3imic_core import robot, scene
+from m3imic_ros.references import ReferenceWindow
 
 
 def _world_z_row(q: np.ndarray) -> np.ndarray:

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 import torch
-from m3imic_ros.references import ReferenceWindow
 
 from m3imic_controller import observation_builder as ob
 from m3imic_controller.state_inputs import RobotState
 from m3imic_core import layout, robot
 from m3imic_core import observations as obs
 from m3imic_core import rotations as rot
+from m3imic_ros.references import ReferenceWindow
 
 RNG = np.random.default_rng(3)
 

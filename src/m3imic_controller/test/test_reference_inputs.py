@@ -8,12 +8,11 @@ import pytest
 
 pytest.importorskip("m3imic_msgs.msg", reason="m3imic_msgs not built/sourced")
 
-from m3imic_ros.references import SMPLX_CANONICAL_TO_ZUP, smplx_root_to_pelvis  # noqa: E402
-
 from m3imic_controller import testing  # noqa: E402
 from m3imic_controller.reference_inputs import ReferenceRejected, parse_reference  # noqa: E402
 from m3imic_core import layout, robot  # noqa: E402
 from m3imic_core import rotations as rot  # noqa: E402
+from m3imic_ros.references import SMPLX_CANONICAL_TO_ZUP, smplx_root_to_pelvis  # noqa: E402
 
 NOW = 100.0
 Q0 = robot.DEFAULT_JOINT_POS

@@ -10,13 +10,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from m3imic_ros.node_main import run_node
-from m3imic_ros.references import encode_reference
 
 from m3imic_core import motion, robot
 from m3imic_msgs.msg import RobotReference
 from m3imic_reference import windows
 from m3imic_reference.node_common import FILE_ERRORS, ClipPlayerNode, declare
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import encode_reference
 
 #: joint angles further than this outside the G1 joint range are not a G1 clip (degrees? wrong order?)
 LIMIT_SLACK = 0.5  # rad

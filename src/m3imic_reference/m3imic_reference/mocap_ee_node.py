@@ -17,8 +17,6 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseArray, PoseStamped
-from m3imic_ros.node_main import run_node
-from m3imic_ros.references import encode_reference, reference_status
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
 
@@ -40,6 +38,8 @@ from m3imic_reference.node_common import (
     stamp,
 )
 from m3imic_ros import convert
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import encode_reference, reference_status
 
 # Mocap input: best effort (docs/interfaces.md), a few deep so that samples
 # arriving between two executor passes reach the delay buffer.

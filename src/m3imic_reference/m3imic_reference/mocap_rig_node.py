@@ -13,8 +13,6 @@ live_input:=pose_array`` expects from a rig.
 from __future__ import annotations
 
 from geometry_msgs.msg import Pose, PoseArray
-from m3imic_ros.convert import clock_seconds, set_pose
-from m3imic_ros.node_main import run_node
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -22,6 +20,8 @@ from m3imic_core import motion, scene
 from m3imic_reference.joint_replay_node import check_joint_range
 from m3imic_reference.node_common import FILE_ERRORS, ConfigError, declare, stamp
 from m3imic_reference.rig import LINKS, RigClip, RigReplay
+from m3imic_ros.convert import clock_seconds, set_pose
+from m3imic_ros.node_main import run_node
 
 RIG_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from m3imic_ros.references import reference_status
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -32,6 +31,7 @@ from m3imic_reference.alignment import G1_FORWARD, RobotPose
 from m3imic_reference.amass import AmassFormatError
 from m3imic_reference.playback import AlignedTimeline, Cursor, PlayState
 from m3imic_ros import convert
+from m3imic_ros.references import reference_status
 
 # The reference stream: the policy wants the NEWEST window, never a backlog
 # (keep-last 1), and reliable delivery because a lost window costs a whole

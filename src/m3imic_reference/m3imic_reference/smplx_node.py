@@ -10,13 +10,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from m3imic_ros.node_main import run_node
-from m3imic_ros.references import encode_reference
 
 from m3imic_msgs.msg import HumanPoseReference
 from m3imic_reference import amass, windows
 from m3imic_reference.alignment import SMPLX_FORWARD
 from m3imic_reference.node_common import FILE_ERRORS, ClipPlayerNode, declare
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import encode_reference
 
 
 class SmplxNode(ClipPlayerNode):

@@ -18,16 +18,6 @@ rosutil.require_workspace(("m3imic_msgs", "m3imic_reference"))
 
 import amass_fixtures as fx  # noqa: E402
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion  # noqa: E402
-from m3imic_ros.convert import (  # noqa: E402
-    pose_arrays,
-    pose_msg,
-    quat_msg,
-    quat_wxyz,
-    seconds,
-    time_from_ns,
-    time_msg,
-)
-from m3imic_ros.references import decode_reference  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from sensor_msgs.msg import Imu  # noqa: E402
@@ -44,6 +34,16 @@ from m3imic_msgs.msg import (  # noqa: E402
 )
 from m3imic_msgs.srv import Seek  # noqa: E402
 from m3imic_reference import alignment, amass  # noqa: E402
+from m3imic_ros.convert import (  # noqa: E402
+    pose_arrays,
+    pose_msg,
+    quat_msg,
+    quat_wxyz,
+    seconds,
+    time_from_ns,
+    time_msg,
+)
+from m3imic_ros.references import decode_reference  # noqa: E402
 
 PKG = "m3imic_reference"
 REPO = Path(__file__).resolve().parents[3]

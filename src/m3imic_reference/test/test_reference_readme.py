@@ -12,10 +12,9 @@ pytest.importorskip(
 )
 yaml = pytest.importorskip("yaml")
 
+from m3imic_core import layout, robot  # noqa: E402
 from m3imic_ros.message_fields import message_type, set_message_fields  # noqa: E402
 from m3imic_ros.references import decode_reference  # noqa: E402
-
-from m3imic_core import layout, robot  # noqa: E402
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 PUB = re.compile(r'ros2 topic pub [^"\n]*?(/\S+) (\w+/msg/\w+) "(\{.*?\})"', re.S)

@@ -51,6 +51,7 @@ def run_node(
     args: Sequence[str] | None = None,
     spin: SpinLoop = spin_until_stopped,
     drain_s: float = 0.0,
+    executor: Callable[[Node], Executor] | None = None,
 ) -> int:
     """Create the node, spin it until SIGINT/SIGTERM, close it; the process's exit status.
 
@@ -58,8 +59,9 @@ def run_node(
     cannot run" (exit 2 with the reason); anything else is a bug and raises.
     ``spin`` replaces the default loop (a node with its own clock loop).
     ``drain_s``: after the stop request, keep taking callbacks this long
-    (what already arrived still gets written). The node's ``close()``, if it
-    has one, runs before it is destroyed.
+    (what already arrived still gets written). ``executor(node)`` makes the
+    executor (default: a ``SingleThreadedExecutor``). The node's ``close()``,
+    if it has one, runs before it is destroyed.
     """
     stop = threading.Event()
     previous = {
@@ -78,16 +80,16 @@ def run_node(
         except (ConfigRefused, *refused) as e:
             rclpy.logging.get_logger(name).fatal(f"refusing to start: {e}")
             return EXIT_REFUSED
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
+        ex = SingleThreadedExecutor() if executor is None else executor(node)
+        ex.add_node(node)
 
         def running() -> bool:
             return not stop.is_set() and rclpy.ok()
 
-        spin(node, executor, running)
+        spin(node, ex, running)
         t_end = time.monotonic() + drain_s
         while time.monotonic() < t_end and rclpy.ok():
-            executor.spin_once(timeout_sec=min(0.05, drain_s))
+            ex.spin_once(timeout_sec=min(0.05, drain_s))
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -8,11 +8,10 @@ import pytest
 
 pytest.importorskip("m3imic_msgs.msg", reason="m3imic_msgs not built/sourced")
 
-from m3imic_ros.references import ReferenceRejected, decode_reference  # noqa: E402
-
 from m3imic_core import layout, robot  # noqa: E402
 from m3imic_core import rotations as rot  # noqa: E402
 from m3imic_ros import references as refs  # noqa: E402
+from m3imic_ros.references import ReferenceRejected, decode_reference  # noqa: E402
 
 RNG = np.random.default_rng(1)
 ID = np.array([1.0, 0.0, 0.0, 0.0])

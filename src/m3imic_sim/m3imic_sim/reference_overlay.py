@@ -10,12 +10,12 @@ simulation never depends on any of this.
 
 from __future__ import annotations
 
-from m3imic_ros.references import ReferenceRejected, first_ee_frame, first_robot_frame
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from m3imic_core.kinematic_pose import PoseError
 from m3imic_msgs.msg import EndEffectorReference, HumanPoseReference, PolicyStatus, RobotReference
+from m3imic_ros.references import ReferenceRejected, first_ee_frame, first_robot_frame
 from m3imic_sim.reference_ghost import ReferenceGhost, clip_time_of
 
 # as the reference publishers (reliable, keep last 1): only the newest frame is drawn

@@ -23,8 +23,6 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose
-from m3imic_ros.node_main import run_node
-from m3imic_ros.parameters import declare_table
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import Executor
@@ -41,6 +39,8 @@ from m3imic_core.pd import CommandError
 from m3imic_msgs.msg import BodyPoses, JointCommand, SimStatus
 from m3imic_msgs.srv import ResetRobot
 from m3imic_ros import convert
+from m3imic_ros.node_main import run_node
+from m3imic_ros.parameters import declare_table
 from m3imic_sim.config import ConfigError, SimConfig, parameter_table
 from m3imic_sim.lowlevel_interface import LowLevelInterface
 from m3imic_sim.simulator import ResetError, Simulator

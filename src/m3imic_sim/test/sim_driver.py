@@ -7,13 +7,13 @@ sourced, built workspace and tests/rosutil.py (for the graph it runs in).
 import time
 
 import pytest
-from m3imic_ros.convert import seconds
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState
 
 from m3imic_core import robot
 from m3imic_msgs.msg import JointCommand, SimStatus
+from m3imic_ros.convert import seconds
 
 SENSOR = QoSProfile(
     depth=1, reliability=ReliabilityPolicy.BEST_EFFORT, history=HistoryPolicy.KEEP_LAST

@@ -17,13 +17,13 @@ rosutil = pytest.importorskip(
 )
 rosutil.require_workspace(("m3imic_msgs", "m3imic_sim"))
 
-from m3imic_ros.convert import seconds  # noqa: E402
 from sim_driver import STARTUP_S, Policy, hold_command  # noqa: E402
 from std_srvs.srv import SetBool  # noqa: E402
 
 from m3imic_core import robot  # noqa: E402
 from m3imic_msgs.msg import JointCommand  # noqa: E402
 from m3imic_msgs.srv import ResetRobot  # noqa: E402
+from m3imic_ros.convert import seconds  # noqa: E402
 
 LOCKSTEP = {"clock_mode": "lockstep", "lockstep_idle_timeout": 30.0}
 

@@ -19,9 +19,6 @@ import sys
 import time
 
 import numpy as np
-from m3imic_ros.convert import pose_arrays
-from m3imic_ros.node_main import run_node
-from m3imic_ros.references import ReferenceRejected, first_ee_frame, first_robot_frame
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -40,6 +37,9 @@ from m3imic_msgs.msg import (
     SimStatus,
 )
 from m3imic_msgs.srv import SetModality
+from m3imic_ros.convert import pose_arrays
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import ReferenceRejected, first_ee_frame, first_robot_frame
 
 from .view_state import FrameGate, ViewState, follow_camera, status_markdown
 
