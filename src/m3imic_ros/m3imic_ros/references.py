@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -101,12 +101,15 @@ class ReferenceWindow:
 
     def padded(self, horizon: int = H) -> ReferenceWindow:
         """The first ``horizon`` frames; a shorter window repeats its last frame."""
-        arrays = {
-            f.name: _pad(getattr(self, f.name), horizon)
-            for f in fields(self)
-            if isinstance(getattr(self, f.name), np.ndarray)
-        }
-        return ReferenceWindow(**{**self.__dict__, **arrays})
+        d = dict(self.__dict__)
+        for k in _FRAME_ARRAYS:
+            if d[k] is not None:
+                d[k] = _pad(d[k], horizon)
+        return ReferenceWindow(**d)
+
+
+#: the fields of a ReferenceWindow that hold one entry per frame
+_FRAME_ARRAYS = ("root_quat", "joint_pos", "pose_body", "ee_pos", "ee_quat", "root_pos")
 
 
 def smplx_root_to_pelvis(q_root_wxyz: np.ndarray) -> np.ndarray:
@@ -279,7 +282,7 @@ def _robot(msg) -> dict[str, np.ndarray]:
 
 def _human(msg) -> dict[str, np.ndarray]:
     perm = _name_order(msg, "human", "body_pose")
-    aa = np.array([convert.xyzs(f.body_pose) for f in msg.frames])
+    aa = convert.xyzs(v for f in msg.frames for v in f.body_pose).reshape(len(msg.frames), -1, 3)
     _finite(aa, "body_pose")
     rq = _unit_quats(convert.quats_wxyz(f.root_orientation for f in msg.frames), "root_orientation")
     return {
@@ -326,9 +329,7 @@ def decode_reference(
     try:
         n = _check_frames(msg, max_frames, frame_dt_tolerance)
         arrays = decode(msg)
-        window = ReferenceWindow(
-            modality, convert.stamp_seconds(msg), int(msg.frame_index), n, **arrays
-        )
+        stamp, frame_index = convert.stamp_seconds(msg), int(msg.frame_index)
         latency = float(getattr(msg, "source_latency", 0.0))
     except ReferenceRejected:
         raise
@@ -339,9 +340,9 @@ def decode_reference(
             "source_latency",
             f"source_latency {latency!r} s is not in [0, {MAX_SOURCE_LATENCY:g}]",
         )
-    if latency:
-        window = ReferenceWindow(**{**window.__dict__, "source_latency": latency})
-    return window if horizon is None else window.padded(horizon)
+    if horizon is not None:
+        arrays = {k: _pad(a, horizon) for k, a in arrays.items()}
+    return ReferenceWindow(modality, stamp, frame_index, n, source_latency=latency, **arrays)
 
 
 # ------------------------------------------------------------- frame 0
