@@ -105,6 +105,12 @@ def _root_quats(root_quat, n: int) -> np.ndarray:
     return np.tile([1.0, 0.0, 0.0, 0.0], (n, 1)) if root_quat is None else np.atleast_2d(root_quat)
 
 
+def _message(modality: str, stamp: float, frame_index: int, names, **arrays):
+    from m3imic_ros.references import encode_reference
+
+    return encode_reference(modality, stamp, frame_index, names=names, **arrays)
+
+
 def robot_reference_msg(
     stamp: float,
     joint_pos: np.ndarray,
@@ -114,19 +120,10 @@ def robot_reference_msg(
 ):
     """m3imic_msgs/RobotReference with frames (n, 29), root orientations (n, 4) wxyz, the pelvis
     at the default height above the origin."""
-    from m3imic_ros import references
-
-    joint_pos = np.atleast_2d(joint_pos)
-    root_pos = np.tile([0.0, 0.0, robot.DEFAULT_ROOT_HEIGHT], (len(joint_pos), 1))
-    return references.encode_reference(
-        "robot",
-        stamp,
-        frame_index,
-        names=joint_names,
-        joint_pos=joint_pos,
-        root_pos=root_pos,
-        root_quat=_root_quats(root_quat, len(joint_pos)),
-    )
+    q = np.atleast_2d(joint_pos)
+    p = np.tile([0.0, 0.0, robot.DEFAULT_ROOT_HEIGHT], (len(q), 1))
+    rq = _root_quats(root_quat, len(q))
+    return _message("robot", stamp, frame_index, joint_names, joint_pos=q, root_pos=p, root_quat=rq)
 
 
 def human_reference_msg(
@@ -138,20 +135,13 @@ def human_reference_msg(
 ):
     """m3imic_msgs/HumanPoseReference; ``root_quat_smplx`` (n, 4) wxyz in the SMPL-X convention
     (default: a person standing upright facing +x)."""
-    from m3imic_ros import references
+    from m3imic_ros.references import SMPLX_CANONICAL_TO_ZUP
 
-    pose_body = np.asarray(pose_body, dtype=np.float64).reshape(-1, layout.NUM_SMPLX_JOINTS, 3)
+    aa = np.asarray(pose_body, dtype=np.float64).reshape(-1, layout.NUM_SMPLX_JOINTS, 3)
     if root_quat_smplx is None:
-        upright = rot.matrix_to_quat(references.SMPLX_CANONICAL_TO_ZUP)
-        root_quat_smplx = np.tile(upright, (len(pose_body), 1))
-    return references.encode_reference(
-        "human",
-        stamp,
-        frame_index,
-        names=joint_names,
-        pose_body=pose_body,
-        root_quat=np.atleast_2d(root_quat_smplx),
-    )
+        root_quat_smplx = np.tile(rot.matrix_to_quat(SMPLX_CANONICAL_TO_ZUP), (len(aa), 1))
+    rq = np.atleast_2d(root_quat_smplx)
+    return _message("human", stamp, frame_index, joint_names, pose_body=aa, root_quat=rq)
 
 
 def ee_reference_msg(
@@ -163,20 +153,11 @@ def ee_reference_msg(
     frame_index: int = 0,
 ):
     """m3imic_msgs/EndEffectorReference with poses (n, 5, 3) / (n, 5, 4 wxyz) in the pelvis frame."""
-    from m3imic_ros import references
-
     k = len(robot.END_EFFECTOR_BODIES)
-    ee_pos = np.asarray(ee_pos, dtype=np.float64).reshape(-1, k, 3)
-    ee_quat = np.asarray(ee_quat, dtype=np.float64).reshape(-1, k, 4)
-    return references.encode_reference(
-        "ee",
-        stamp,
-        frame_index,
-        names=link_names,
-        ee_pos=ee_pos,
-        ee_quat=ee_quat,
-        root_quat=_root_quats(root_quat, len(ee_pos)),
-    )
+    p = np.asarray(ee_pos, dtype=np.float64).reshape(-1, k, 3)
+    q = np.asarray(ee_quat, dtype=np.float64).reshape(-1, k, 4)
+    rq = _root_quats(root_quat, len(p))
+    return _message("ee", stamp, frame_index, link_names, ee_pos=p, ee_quat=q, root_quat=rq)
 
 
 def default_ee_pose() -> tuple[np.ndarray, np.ndarray]:
