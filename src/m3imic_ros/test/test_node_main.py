@@ -7,6 +7,7 @@ import textwrap
 import time
 
 import pytest
+import rosutil
 
 pytest.importorskip("rclpy", reason="ROS 2 not sourced (source scripts/env.sh)")
 
@@ -35,21 +36,22 @@ SCRIPT = textwrap.dedent(
 )
 
 
-def start(tmp_path, *params):
+def start(tmp_path, domain: int, *params):
     args = ["--ros-args", *(a for p in params for a in ("-p", p))] if params else []
     return subprocess.Popen(
         [sys.executable, "-c", SCRIPT, str(tmp_path / "closed"), *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        env=rosutil.isolated_env(domain),  # a domain of its own, localhost only
     )
 
 
 @pytest.mark.parametrize(
     "param, reason", [("refuse:=true", "refuse is set"), ("no_such:=1", "no_such")]
 )
-def test_a_refused_configuration_exits_2_with_the_reason(tmp_path, param, reason):
-    proc = start(tmp_path, param)
+def test_a_refused_configuration_exits_2_with_the_reason(tmp_path, ros_domain, param, reason):
+    proc = start(tmp_path, ros_domain, param)
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 2, out
     assert "refusing to start" in out and reason in out, out
@@ -57,8 +59,8 @@ def test_a_refused_configuration_exits_2_with_the_reason(tmp_path, param, reason
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_a_stop_signal_closes_the_node_and_exits_0(tmp_path, sig):
-    proc = start(tmp_path)
+def test_a_stop_signal_closes_the_node_and_exits_0(tmp_path, ros_domain, sig):
+    proc = start(tmp_path, ros_domain)
     assert proc.stdout.readline().strip() == "spinning"
     proc.send_signal(sig)
     t0 = time.monotonic()
