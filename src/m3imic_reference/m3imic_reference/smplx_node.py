@@ -12,9 +12,11 @@ from pathlib import Path
 import numpy as np
 
 from m3imic_msgs.msg import HumanPoseReference
-from m3imic_reference import amass, messages, windows
+from m3imic_reference import amass, windows
 from m3imic_reference.alignment import SMPLX_FORWARD
-from m3imic_reference.node_common import ClipPlayerNode, declare, run
+from m3imic_reference.node_common import FILE_ERRORS, ClipPlayerNode, declare
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import encode_reference
 
 
 class SmplxNode(ClipPlayerNode):
@@ -45,11 +47,13 @@ class SmplxNode(ClipPlayerNode):
     def build_message(self, cursors, stamp_msg, frame_index) -> HumanPoseReference:
         pb = np.stack([self.items[c.clip].pose_body_aa[c.frame] for c in cursors])
         root = np.stack([self.timeline.root_pose(c)[1] for c in cursors])
-        return messages.human_reference(stamp_msg, frame_index, pb, root, self.frame_id)
+        return encode_reference(
+            "human", stamp_msg, frame_index, frame_id=self.frame_id, pose_body=pb, root_quat=root
+        )
 
 
 def main(args=None) -> int:
-    return run(SmplxNode, "smplx_node", args)
+    return run_node(SmplxNode, "smplx_node", refused=FILE_ERRORS, args=args)
 
 
 if __name__ == "__main__":
