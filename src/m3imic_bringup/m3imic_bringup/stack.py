@@ -81,10 +81,6 @@ class StackConfig:
             raise ValueError(f"modality {self.modality!r}: choose one of {list(MODALITIES)}")
         if self.clock_mode not in ("lockstep", "realtime"):
             raise ValueError(f"clock_mode {self.clock_mode!r}: choose lockstep or realtime")
-        if self.bridge and self.clock_mode != "lockstep":
-            raise ValueError(
-                "bridge: the bridge path is run in lockstep (clock relayed by the bridge)"
-            )
         if not 0.1 <= self.seconds <= 600.0:
             raise ValueError(f"seconds {self.seconds}: must be in [0.1, 600]")
 
@@ -95,9 +91,12 @@ def node_parameters(cfg: StackConfig, clip: ReferenceClip) -> dict[str, tuple[st
     if cfg.video_path:
         sim["video_path"] = str(cfg.video_path)
     if cfg.bridge:
-        # the sim speaks LowCmd / LowState; its clock goes to /sim/clock and the bridge relays /clock
-        # after each state it has turned into /joint_states + /imu (so a tick never sees a stale state)
-        sim.update({"interface": "lowlevel", "clock_topic": "/sim/clock"})
+        # the sim speaks LowCmd / LowState. Lockstep: its clock goes to /sim/clock and the bridge
+        # relays /clock after each state it has turned into /joint_states + /imu (so a tick never
+        # sees a stale state); real time: the sim publishes /clock itself, as for the direct path
+        sim["interface"] = "lowlevel"
+        if cfg.clock_mode == "lockstep":
+            sim["clock_topic"] = "/sim/clock"
     sim.update(cfg.sim_params)
     ref = {"use_sim_time": True, "mode": "once", "autostart": True, "align_source": "none"}
     if cfg.modality == "human":
@@ -131,8 +130,13 @@ def node_parameters(cfg: StackConfig, clip: ReferenceClip) -> dict[str, tuple[st
     pol.update(cfg.policy_params)
     specs = {"sim_node": ("m3imic_sim", "sim_node", sim)}
     if cfg.bridge:
-        # one LowCmd per /joint_command: the lockstep sim advances one period per LowCmd
-        bridge = {"command_rate": 0.0, "clock_relay": True}
+        # lockstep: one LowCmd per /joint_command (the sim advances one period per LowCmd); real
+        # time: as on the robot, the newest command resent at command_rate (500 Hz), on sim time
+        bridge = (
+            {"command_rate": 0.0, "clock_relay": True}
+            if cfg.clock_mode == "lockstep"
+            else {"use_sim_time": True}
+        )
         bridge.update(cfg.bridge_params)
         specs["bridge"] = ("m3imic_bridge", "g1_bridge_node", bridge)
     specs |= {

@@ -145,6 +145,15 @@ def test_node_parameters_per_modality(clip, tmp_path):
     extra = node_parameters(StackConfig(workdir=tmp_path, record_path="b", viewer_port=8091), clip)
     assert extra["bag_record"] == ("m3imic_bringup", "bag_record", {"path": "b"})
     assert extra["viewer_node"] == ("m3imic_viewer", "viewer_node", {"port": 8091})
+    # the bridge path: lockstep relays the clock through the bridge, one LowCmd per command; real
+    # time streams LowCmd at the bridge's own rate (500 Hz) on the sim's /clock, as on the robot
+    lock = node_parameters(StackConfig(workdir=tmp_path, bridge=True), clip)
+    assert lock["sim_node"][2]["interface"] == "lowlevel"
+    assert lock["sim_node"][2]["clock_topic"] == "/sim/clock"
+    assert lock["bridge"][2] == {"command_rate": 0.0, "clock_relay": True}
+    rt = node_parameters(StackConfig(workdir=tmp_path, bridge=True, clock_mode="realtime"), clip)
+    assert rt["sim_node"][2]["interface"] == "lowlevel" and "clock_topic" not in rt["sim_node"][2]
+    assert rt["bridge"][2] == {"use_sim_time": True}
     with pytest.raises(ValueError, match="modality"):
         StackConfig(modality="telepathy")
     with pytest.raises(ValueError, match="clock_mode"):

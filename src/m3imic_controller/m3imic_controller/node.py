@@ -12,12 +12,11 @@ import gc
 import sys
 
 import rclpy
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -34,14 +33,11 @@ from m3imic_controller.estop_latch import EstopLatch
 from m3imic_controller.policy_runner import PolicyRunner, resolve_policy_path
 from m3imic_controller.tick_stats import TickStats
 from m3imic_core import artifact, robot
-from m3imic_msgs.msg import (
-    EndEffectorReference,
-    HumanPoseReference,
-    JointCommand,
-    PolicyStatus,
-    RobotReference,
-)
+from m3imic_msgs.msg import JointCommand, PolicyStatus
 from m3imic_msgs.srv import SetModality
+from m3imic_ros import convert
+from m3imic_ros.node_main import run_node
+from m3imic_ros.references import MESSAGE_TYPES as REFERENCE_TYPES
 
 
 def _qos(depth: int, best_effort: bool = False, latched: bool = False) -> QoSProfile:
@@ -60,13 +56,7 @@ LATEST_RELIABLE = _qos(1)  # references: reliable, but a queued old window is wo
 COMMAND_QOS = _qos(10)
 LATCHED = _qos(1, latched=True)  # E-stop: one asserted before this node started still applies
 STATUS_QOS = _qos(10)
-REFERENCE_TYPES = {"robot": RobotReference, "human": HumanPoseReference, "ee": EndEffectorReference}
 LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR}
-
-
-def stamp_of(t: float) -> Time:
-    sec = int(t // 1)
-    return Time(sec=sec, nanosec=int((t - sec) * 1e9))
 
 
 class PolicyNode(Node):
@@ -164,7 +154,7 @@ class PolicyNode(Node):
         )
 
     def now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        return convert.clock_seconds(self)
 
     # --------------------------------------------------------------- inputs
     def on_joint_state(self, msg: JointState) -> None:
@@ -233,7 +223,7 @@ class PolicyNode(Node):
         with self.lock:
             s = status_report.status_report(self.sched, self.now())
         msg = PolicyStatus(**s.message_fields())
-        msg.header.stamp = stamp_of(s.stamp)
+        msg.header.stamp = convert.time_msg(s.stamp)
         self.pub_status.publish(msg)
 
     def publish_diagnostics(self) -> None:
@@ -250,45 +240,38 @@ class PolicyNode(Node):
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         arr = DiagnosticArray(status=[d])
-        arr.header.stamp = stamp_of(s.stamp)
+        arr.header.stamp = convert.time_msg(s.stamp)
         self.pub_diag.publish(arr)
 
-    def shutdown(self) -> None:
+    def close(self) -> None:
         """Leave the robot damped rather than holding the last target, and save timings."""
         self.sched.shutdown(self.cfg.timing_log)
 
 
+def _spin(node: PolicyNode, executor, running) -> None:
+    # Everything allocated so far (torch, numpy, the model) lives as long as the process: out of the
+    # cyclic garbage collector's scans, whose full passes would now and then stall a tick.
+    gc.collect()
+    gc.freeze()
+    # spin_once in a loop, not spin(): rclpy 7.1's EventsExecutor.spin() stopped dispatching this
+    # node's timers within a second (its spin_once does not); the same loop for both executors (the
+    # EventsExecutor starts its timer thread on its first spin, from this thread: under
+    # realtime_priority it inherits this thread's SCHED_FIFO priority)
+    while running():
+        executor.spin_once(timeout_sec=0.1)
+
+
 def main(args: list[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node = None
-    try:
-        try:
-            node = PolicyNode()
-        except (artifact.ArtifactError, ValueError, ParameterException) as e:
-            print(f"policy_node: cannot start: {e}", file=sys.stderr, flush=True)
-            return 1
-        # Everything allocated so far (torch, numpy, the model) lives as long as the process: out of
-        # the cyclic garbage collector's scans, whose full passes would now and then stall a tick.
-        gc.collect()
-        gc.freeze()
-        events = node.cfg.executor == "events"
-        executor = EventsExecutor() if events else SingleThreadedExecutor()
-        executor.add_node(node)
-        # spin_once in a loop, not spin(): rclpy 7.1's EventsExecutor.spin() stopped dispatching this
-        # node's timers within a second (its spin_once does not); the same loop for both executors
-        # (the EventsExecutor starts its timer thread on its first spin, from this thread: under
-        # realtime_priority it inherits this thread's SCHED_FIFO priority)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.shutdown()
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.try_shutdown()
-    return 0
+    return run_node(
+        PolicyNode,
+        "policy_node",
+        refused=(artifact.ArtifactError, ValueError, ParameterException),
+        args=args,
+        spin=_spin,
+        executor=lambda n: (
+            EventsExecutor() if n.cfg.executor == "events" else SingleThreadedExecutor()
+        ),
+    )
 
 
 if __name__ == "__main__":

@@ -184,7 +184,7 @@ def test_without_policy_parameter_the_shipped_default_is_used_or_start_fails_cle
 
     proc = start_node(PKG, EXE)
     if not artifact.default_artifact_path().is_file():
-        assert proc.proc.wait(60) == 1
+        assert proc.proc.wait(60) == 2  # refused: m3imic_ros.node_main.EXIT_REFUSED
         log = proc.log_text()
         assert "no default policy artifact" in log and "policy:=" in log
         return
@@ -204,7 +204,7 @@ def test_unknown_parameters_and_a_wrong_pin_are_refused_at_start(
     start_node, artifact_path, params, words
 ):
     proc = start_node(PKG, EXE, parameters={"policy": str(artifact_path), **params})
-    assert proc.proc.wait(60) == 1
+    assert proc.proc.wait(60) == 2  # refused: m3imic_ros.node_main.EXIT_REFUSED
     assert words in proc.log_text()
 
 
@@ -228,7 +228,7 @@ def test_mismatching_artifact_is_refused_at_start_naming_what_differs(
         load_file(str(artifact_path)), str(bad), metadata={artifact.METADATA_KEY: json.dumps(meta)}
     )
     proc = start_node(PKG, EXE, parameters={"policy": str(bad)})
-    assert proc.proc.wait(60) == 1
+    assert proc.proc.wait(60) == 2  # refused: m3imic_ros.node_main.EXIT_REFUSED
     log = proc.log_text()
     assert "robot.kp[3]" in log and "robot.joint_names[0]" in log and "robot.joint_names[6]" in log
 

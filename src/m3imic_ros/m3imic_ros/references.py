@@ -366,3 +366,11 @@ def first_ee_frame(msg) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     f = msg.frames[0]
     pos, quat = convert.poses_arrays(f.poses)
     return pos, quat, convert.quat_wxyz(f.root_orientation)
+
+
+def first_human_frame(msg) -> tuple[np.ndarray, np.ndarray]:
+    """Frame 0 of a HumanPoseReference as sent: body pose (J, 3) axis-angles, root wxyz (4,)."""
+    if not msg.frames:
+        raise ReferenceRejected("frames", "no frames")
+    f = msg.frames[0]
+    return convert.xyzs(f.body_pose).reshape(-1, 3), convert.quat_wxyz(f.root_orientation)

@@ -188,6 +188,13 @@ def test_first_frames_for_drawing():
     msg.frames = []
     with pytest.raises(ReferenceRejected, match="no frames"):
         refs.first_ee_frame(msg)
+    msg, (hpose, hroot) = human_msg()
+    aa, r = refs.first_human_frame(msg)
+    np.testing.assert_allclose(aa, hpose[0])
+    same_rotation(r, hroot[0])
+    msg.frames = []
+    with pytest.raises(ReferenceRejected, match="no frames"):
+        refs.first_human_frame(msg)
 
 
 def test_status_of_a_clip_source():

@@ -15,7 +15,12 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from m3imic_core.kinematic_pose import PoseError
 from m3imic_msgs.msg import EndEffectorReference, HumanPoseReference, PolicyStatus, RobotReference
-from m3imic_ros.references import ReferenceRejected, first_ee_frame, first_robot_frame
+from m3imic_ros.references import (
+    ReferenceRejected,
+    first_ee_frame,
+    first_human_frame,
+    first_robot_frame,
+)
 from m3imic_sim.reference_ghost import ReferenceGhost, clip_time_of
 
 # as the reference publishers (reliable, keep last 1): only the newest frame is drawn
@@ -46,16 +51,9 @@ def attach(node: Node, ghost: ReferenceGhost) -> None:
             drop("/reference/ee", str(e))
 
     def on_human(msg: HumanPoseReference) -> None:
-        if not msg.frames:
-            return drop("/reference/human", "no frames")
-        f = msg.frames[0]
         try:
-            ghost.set_human_reference(
-                np.array([_xyz(v) for v in f.body_pose]).reshape(-1, 3),
-                _wxyz(f.root_orientation),
-                clip_time_of(msg.frame_index),
-            )
-        except PoseError as e:
+            ghost.set_human_reference(*first_human_frame(msg), clip_time_of(msg.frame_index))
+        except (ReferenceRejected, PoseError) as e:
             drop("/reference/human", str(e))
 
     def on_status(msg: PolicyStatus) -> None:

@@ -39,7 +39,12 @@ from m3imic_msgs.msg import (
 from m3imic_msgs.srv import SetModality
 from m3imic_ros.convert import pose_arrays
 from m3imic_ros.node_main import run_node
-from m3imic_ros.references import ReferenceRejected, first_ee_frame, first_robot_frame
+from m3imic_ros.references import (
+    ReferenceRejected,
+    first_ee_frame,
+    first_human_frame,
+    first_robot_frame,
+)
 
 from .view_state import FrameGate, ViewState, follow_camera, status_markdown
 
@@ -193,16 +198,11 @@ class ViewerNode(Node):
         self.gate.offer()
 
     def _on_human_ref(self, msg: HumanPoseReference) -> None:
-        if not msg.frames:
-            return self._drop("/reference/human", "no frames")
-        f = msg.frames[0]
         try:
             self.state.set_human_reference(
-                [_xyz(v) for v in f.body_pose],
-                _wxyz(f.root_orientation),
-                msg.frame_index / robot.MOTION_FPS,
+                *first_human_frame(msg), msg.frame_index / robot.MOTION_FPS
             )
-        except (PoseError, ValueError) as e:
+        except (PoseError, ReferenceRejected, ValueError) as e:
             return self._drop("/reference/human", str(e))
         self.gate.offer()
 
