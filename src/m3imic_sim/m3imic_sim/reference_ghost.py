@@ -185,20 +185,7 @@ class ReferenceGhost:
             for parent, child in human_skeleton.BONES:
                 if scn.ngeom >= scn.maxgeom:
                     return
-                g = scn.geoms[scn.ngeom]
-                mujoco.mjv_initGeom(
-                    g,
-                    mujoco.mjtGeom.mjGEOM_CAPSULE,
-                    np.zeros(3),
-                    np.zeros(3),
-                    np.eye(3).ravel(),
-                    np.array(SKELETON_RGBA, np.float32),
-                )
-                mujoco.mjv_connector(
-                    g, mujoco.mjtGeom.mjGEOM_CAPSULE, BONE_RADIUS, joints[parent], joints[child]
-                )
-                g.segid = -1
-                scn.ngeom += 1
+                _add_capsule(scn, joints[parent], joints[child], BONE_RADIUS, SKELETON_RGBA)
 
     def human_world(self, pelvis_pos: np.ndarray) -> np.ndarray:
         """(22, 3) world positions of the human reference's skeleton joints, standing at the robot's
@@ -238,19 +225,23 @@ class ReferenceGhost:
         for axis in range(3):
             rgba = [0.0, 0.0, 0.0, 0.9]
             rgba[axis] = 1.0
-            g = scn.geoms[scn.ngeom]
-            mujoco.mjv_initGeom(
-                g,
-                mujoco.mjtGeom.mjGEOM_CAPSULE,
-                np.zeros(3),
-                np.zeros(3),
-                np.eye(3).ravel(),
-                np.array(rgba, np.float32),
-            )
-            mujoco.mjv_connector(
-                g, mujoco.mjtGeom.mjGEOM_CAPSULE, AXIS_WIDTH, pos, pos + AXIS_LENGTH * mat[:, axis]
-            )
-            scn.ngeom += 1
+            _add_capsule(scn, pos, pos + AXIS_LENGTH * mat[:, axis], AXIS_WIDTH, rgba)
+
+
+def _add_capsule(scn, a, b, radius: float, rgba) -> None:
+    """A capsule from ``a`` to ``b`` (world), outside the robot's segmentation."""
+    g = scn.geoms[scn.ngeom]
+    mujoco.mjv_initGeom(
+        g,
+        mujoco.mjtGeom.mjGEOM_CAPSULE,
+        np.zeros(3),
+        np.zeros(3),
+        np.eye(3).ravel(),
+        np.array(rgba, np.float32),
+    )
+    mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, np.asarray(a), np.asarray(b))
+    g.segid = -1
+    scn.ngeom += 1
 
 
 def _add_geom(scn, kind, size, pos, mat, rgba) -> None:

@@ -97,7 +97,9 @@ def test_caption_band_is_drawn():
     assert out[60:].tolist() == frame[60:].tolist()  # below it, untouched
 
 
-def test_rendered_frame_shows_the_ghost(tmp_path):
+def _render_plain_and_with(tmp_path, pose_ghost):
+    """Two offscreen frames of the held robot: plain, and with the ghost ``pose_ghost(ghost, sim)``
+    drew; the pixels that changed and by how much (RGB)."""
     sim = Simulator(SimConfig(hold_base=True))
     rec, why = open_recorder(sim.model, tmp_path / "g.mp4", fps=10.0, width=160, height=120)
     if rec is None:
@@ -107,17 +109,23 @@ def test_rendered_frame_shows_the_ghost(tmp_path):
     r.update_scene(sim.data, camera=rec.camera)
     plain = r.render().astype(int)
     ghost = ReferenceGhost(sim.model)
-    base = sim.base()
-    ghost.set_robot_reference(base.pos + [0.0, 0.6, 0.0], base.quat_wxyz, [], [])
+    pose_ghost(ghost, sim)
     r.update_scene(sim.data, camera=rec.camera)
     ghost.decorate(r.scene, sim.data)
-    with_ghost = r.render().astype(int)
+    drawn = r.render().astype(int)
     rec.close()
-    changed = np.abs(with_ghost - plain).sum(-1) > 30
+    changed = np.abs(drawn - plain).sum(-1) > 30
+    return changed, (drawn - plain)[changed]
+
+
+def test_rendered_frame_shows_the_ghost(tmp_path):
+    def pose(ghost, sim):
+        base = sim.base()
+        ghost.set_robot_reference(base.pos + [0.0, 0.6, 0.0], base.quat_wxyz, [], [])
+
+    changed, d = _render_plain_and_with(tmp_path, pose)
     assert changed.mean() > 0.01, "the ghost is not visible"
-    # translucent and blue: where it is drawn, blue gains on red
-    d = (with_ghost - plain)[changed]
-    assert (d[:, 2] - d[:, 0]).mean() > 0
+    assert (d[:, 2] - d[:, 0]).mean() > 0  # translucent and blue: where drawn, blue gains on red
 
 
 def _upright_facing_x_wxyz() -> np.ndarray:
@@ -169,21 +177,9 @@ def test_human_reference_draws_a_skeleton_at_the_robot_pelvis(sim):
 
 
 def test_rendered_frame_shows_the_human_skeleton(tmp_path):
-    sim = Simulator(SimConfig(hold_base=True))
-    rec, why = open_recorder(sim.model, tmp_path / "h.mp4", fps=10.0, width=160, height=120)
-    if rec is None:
-        pytest.skip(why)
-    sim.refresh()
-    r = rec._renderer
-    r.update_scene(sim.data, camera=rec.camera)
-    plain = r.render().astype(int)
-    ghost = ReferenceGhost(sim.model)
-    ghost.set_human_reference(np.zeros((21, 3)), _upright_facing_x_wxyz())
-    r.update_scene(sim.data, camera=rec.camera)
-    ghost.decorate(r.scene, sim.data)
-    with_skeleton = r.render().astype(int)
-    rec.close()
-    changed = np.abs(with_skeleton - plain).sum(-1) > 30
+    def pose(ghost, sim):
+        ghost.set_human_reference(np.zeros((21, 3)), _upright_facing_x_wxyz())
+
+    changed, d = _render_plain_and_with(tmp_path, pose)
     assert changed.mean() > 0.005, "the skeleton is not visible"
-    d = (with_skeleton - plain)[changed]
     assert (d[:, 0] - d[:, 2]).mean() > 0  # orange: red gains on blue
