@@ -17,6 +17,8 @@
   <exec_depend>m3imic_train</exec_depend>
   <exec_depend>m3imic_viewer</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>

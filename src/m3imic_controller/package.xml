@@ -18,11 +18,6 @@
   <exec_depend>m3imic_ros</exec_depend>
   <exec_depend>m3imic_core</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>launch</exec_depend>
-  <exec_depend>launch_ros</exec_depend>
-  <!-- launch/sim_stack.launch.py starts their nodes -->
-  <exec_depend>m3imic_sim</exec_depend>
-  <exec_depend>m3imic_reference</exec_depend>
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -1,7 +1,7 @@
 """The simulated stack as processes: sim node, one reference node, policy node — plus a monitor.
 
-What runs (the same executables as ``sim_stack.launch.py`` of
-``m3imic_controller``, with the parameters a tracking run needs):
+What runs (the same executables as this package's ``launch/sim_stack.launch.py``, with the
+parameters a tracking run needs):
 
 * ``m3imic_sim sim_node`` — ``clock_mode`` lockstep or realtime, optional
   gantry (``hold_base``) and MP4 (``video_path``);

@@ -355,3 +355,17 @@ def test_run_progress_eta_comes_from_the_rate_so_far():
     assert eta_text(100, 400, 20.0) == "ETA 1m00s"  # 300 frames left at 5 frames/s
     assert eta_text(399, 400, 399.0) == "ETA 0m01s"
     assert eta_text(450, 400, 10.0) == "ETA 0m00s"
+
+
+def test_launch_file_starts_sim_reference_and_policy():
+    import ast
+    from pathlib import Path
+
+    src = (Path(__file__).resolve().parents[1] / "launch" / "sim_stack.launch.py").read_text()
+    tree = ast.parse(src)
+    assert any(
+        isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
+        for n in tree.body
+    )
+    for exe in ("sim_node", "joint_replay_node", "smplx_node", "mocap_ee_node", "policy_node"):
+        assert f'"{exe}"' in src

@@ -1,6 +1,5 @@
 """The shipped parameters YAML and launch file agree with the node."""
 
-import ast
 from pathlib import Path
 
 import pytest
@@ -65,14 +64,3 @@ def test_realtime_overlay_sets_known_parameters_within_their_ranges():
         assert value != default, f"{name}: the overlay repeats the default"
         for r in (*desc.floating_point_range, *desc.integer_range):
             assert r.from_value <= value <= r.to_value, name
-
-
-def test_launch_file_starts_sim_reference_and_policy():
-    src = (PKG / "launch" / "sim_stack.launch.py").read_text()
-    tree = ast.parse(src)
-    assert any(
-        isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
-        for n in tree.body
-    )
-    for exe in ("sim_node", "joint_replay_node", "smplx_node", "mocap_ee_node", "policy_node"):
-        assert f'"{exe}"' in src

@@ -1,6 +1,6 @@
 """The whole simulated stack: sim node, one reference node of the chosen modality, policy node.
 
-    ros2 launch m3imic_controller sim_stack.launch.py modality:=ee policy:=/path/policy.safetensors
+    ros2 launch m3imic_bringup sim_stack.launch.py modality:=ee policy:=/path/policy.safetensors
 
 Arguments: modality (robot | human | ee), policy ('' = the shipped default),
 use_sim_time (true: everything runs on the simulator's /clock), clock_mode
