@@ -219,22 +219,9 @@ def test_a_users_own_folder_builds_and_evaluates(tmp_path, capsys):
     assert walk["source_frames"] == 120 and walk["source_fps"] == pytest.approx(src.fps)
 
     res_dir = tmp_path / "eval"
-    rc = evaluate.main(
-        [
-            str(artifact.default_artifact_path()),
-            "--dataset",
-            str(out),
-            "--splits",
-            "all",
-            "--modalities",
-            "robot",
-            "--num-envs",
-            "4",
-            "--quiet",
-            "--out",
-            str(res_dir),
-        ]
-    )
+    policy = str(artifact.default_artifact_path())
+    args = f"--dataset {out} --splits all --modalities robot --num-envs 4 --quiet --out {res_dir}"
+    rc = evaluate.main([policy, *args.split()])
     assert rc == 0
     res = json.loads((res_dir / "eval.json").read_text())
     per = res["splits"]["all"]
