@@ -17,9 +17,9 @@ One stack, one fault after the other (a stack costs ~20 s of start-up on a
 5. the policy node is stopped → the sim falls back to DAMPING (lockstep idle
    timeout).
 
-The pelvis is held (``hold_base``): the shipped policy is an early snapshot
-that cannot balance yet (see test_integration_modalities.py), and these tests
-are about the graph's behaviour, not balance.
+The pelvis is held (``hold_base``): these tests are about the graph's behaviour
+under faults, not balance (a DAMPING robot would fall and end the run; the
+free-standing runs are test_integration_modalities.py's).
 """
 
 from __future__ import annotations
