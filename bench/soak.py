@@ -33,6 +33,7 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 CYCLE_S = 60.0
 FLOOD = (20.0, 30.0)
@@ -49,6 +50,13 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         default=1000.0,
         help="malformed references per second, all topics",
+    )
+    ap.add_argument(
+        "--policy-param",
+        action="append",
+        default=[],
+        metavar="NAME:=VALUE",
+        help="a policy_node parameter for the run (repeatable), e.g. state_queue_depth:=10",
     )
     ap.add_argument("--out", type=Path, default=Path("docs/reliability.md"))
     ap.add_argument(
@@ -84,6 +92,11 @@ def main(argv: list[str] | None = None) -> int:
         "ramp_duration": 1.0,
         "estop_latch_file": str(latch),
     }
+    for item in a.policy_param:
+        name, sep, value = item.partition(":=")
+        if not sep or not name:
+            ap.error(f"--policy-param {item!r}: want NAME:=VALUE")
+        policy_params[name] = yaml.safe_load(value)  # 10 -> int, 0.5 -> float, true -> bool
     nodes = {
         "sim_node": NodeProcess(
             "m3imic_sim",
@@ -254,7 +267,9 @@ def main(argv: list[str] | None = None) -> int:
         [
             "# Reliability: soak of the running stack",
             "",
-            f"`python bench/soak.py --minutes {a.minutes:g} --flood-rate {a.flood_rate:g}` (real time, pelvis on the "
+            f"`python bench/soak.py --minutes {a.minutes:g} --flood-rate {a.flood_rate:g}"
+            + "".join(f" --policy-param {x}" for x in a.policy_param)
+            + "` (real time, pelvis on the "
             "gantry, one-minute cycles: steady, a flood of malformed input, a `kill -9` and restart of the policy node).",
             "",
             "| figure | value |",

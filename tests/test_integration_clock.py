@@ -158,7 +158,10 @@ def test_stalled_clock_and_jumps_forward_and_back(ros_graph, start_node):
     assert "Traceback" not in policy.log_text()
     ros_graph.spin_for(1.5)  # the newest status (10 Hz, wall clock)
     st = sim.status[-1]
-    # counters that add up: one command a tick, no input refused, the forward leap the only late tick
+    # counters that add up: one command a tick, no robot state refused, the forward leap the only
+    # late tick; a reference stamped on the other side of a jump may arrive after it and is dropped
+    # as from the future (counted, named in the message) — a handful at most
     assert st.ticks == len(sim.commands), (st.ticks, len(sim.commands))
-    assert st.dropped_references == 0 and st.invalid_inputs == 0, st.message
+    assert st.invalid_inputs == 0, st.message
+    assert st.dropped_references <= 5, st.message
     assert st.missed_ticks <= 2, st.missed_ticks

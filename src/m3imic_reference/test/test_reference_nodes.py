@@ -177,10 +177,15 @@ def test_joint_replay_registry_clip_aligned_clamped_and_controlled(ros_graph, st
     fin = [s for s in status if s.state == "FINISHED"][-1]
     assert fin.clip == clip_path.stem and fin.duration == pytest.approx(clip.duration)
     assert fin.time == pytest.approx(clip.duration)
-    last = robots[-1]
-    np.testing.assert_allclose(
-        np.array([list(f.positions) for f in last.frames]), np.tile(clip.joint_pos[-1], (10, 1))
-    )
+    # the held last frame: the status and the windows come on two topics, so a window published
+    # before FINISHED may still be the newest received when the status is; wait for a held one
+    held = np.tile(clip.joint_pos[-1], (10, 1))
+
+    def holding() -> bool:
+        q = np.array([list(f.positions) for f in robots[-1].frames])
+        return q.shape == held.shape and np.allclose(q, held, rtol=1e-7, atol=0)
+
+    assert ros_graph.spin_until(holding, 10.0), "no window holding the last frame after FINISHED"
     assert "aligned to odom: yaw" in fin.message, fin.message
 
 
