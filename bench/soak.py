@@ -56,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
         action="append",
         default=[],
         metavar="NAME:=VALUE",
-        help="a policy_node parameter for the run (repeatable), e.g. state_queue_depth:=10",
+        help="a policy_node parameter for the run (repeatable), e.g. max_invalid_streak:=20",
     )
     ap.add_argument("--out", type=Path, default=Path("docs/reliability.md"))
     ap.add_argument(

@@ -49,7 +49,7 @@ def _qos(depth: int, best_effort: bool = False, latched: bool = False) -> QoSPro
     )
 
 
-# sensor streams: best effort, never wait; depth state_queue_depth (the newest sample by default)
+SENSOR_QOS = _qos(1, best_effort=True)  # sensor streams: the newest sample only, never wait
 LATEST_RELIABLE = _qos(1)  # references: reliable, but a queued old window is worse than none
 # commands: the writer keeps the last few, so that a slower extra reader (a logger, rosbag, the
 # bringup monitor) is not robbed of one the next replaced; each reader picks its own depth
@@ -116,9 +116,8 @@ class PolicyNode(Node):
         self.lock = self.sched.lock  # every callback that touches the controller holds it
         self._syncing = False  # the modality parameter follows a service switch (no 2nd switch)
 
-        sensor_qos = _qos(cfg.state_queue_depth, best_effort=True)
-        self.create_subscription(JointState, "/joint_states", self.on_joint_state, sensor_qos)
-        self.create_subscription(Imu, "/imu", self.on_imu, sensor_qos)
+        self.create_subscription(JointState, "/joint_states", self.on_joint_state, SENSOR_QOS)
+        self.create_subscription(Imu, "/imu", self.on_imu, SENSOR_QOS)
         # all three (a switch needs the new modality's reference before it happens), as serialized
         # bytes: deserialized only when used, so a flood costs a copy per message, not a parse
         for m, t in REFERENCE_TYPES.items():

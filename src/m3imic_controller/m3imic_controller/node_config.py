@@ -71,13 +71,6 @@ class NodeConfig:
         10.0,
     )
     state_timeout: float = _p(0.25, "robot state older than this -> DAMPING [s]", 0.01, 10.0)
-    state_queue_depth: int = _p(
-        1,
-        "messages /joint_states and /imu keep each while the executor is busy (best effort); more "
-        "lets a valid sample survive a burst of others on the topic",
-        1,
-        100,
-    )
     reference_future_tolerance: float = _p(
         0.1, "drop references stamped further in the future [s]", 0.0, 10.0
     )
