@@ -57,9 +57,9 @@ class FakeSim:
             self.graph.spin_for(PERIOD)
 
     def publish(self) -> None:
-        from builtin_interfaces.msg import Time
+        from m3imic_ros import convert
 
-        stamp = Time(sec=int(self.t), nanosec=int(round((self.t % 1.0) * 1e9)) % 1_000_000_000)
+        stamp = convert.time_msg(self.t)
         self.pub_clock.publish(self.Clock(clock=stamp))
         js = self.JointState(
             name=list(robot.JOINT_NAMES),

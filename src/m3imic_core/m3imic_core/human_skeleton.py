@@ -62,6 +62,9 @@ REST_PELVIS_HEIGHT = float(
 #: bone scale that gives the rest skeleton the G1's standing pelvis height (drawn over the robot)
 SCALE_TO_G1 = robot.DEFAULT_ROOT_HEIGHT / REST_PELVIS_HEIGHT
 
+#: root orientation (wxyz) of a subject standing upright facing +x, the rest pose's natural placing
+UPRIGHT_ROOT_WXYZ = rot.matrix_to_quat(np.array(layout.SMPLX_CANONICAL_TO_ZUP))
+
 #: (parent, child) index pairs, one per bone
 BONES: tuple[tuple[int, int], ...] = tuple((p, j) for j, p in enumerate(PARENTS) if p >= 0)
 

@@ -80,6 +80,9 @@ SMPLX_PARENTS: tuple[int, ...] = (
     19,
 )
 NUM_SMPLX_JOINTS = len(SMPLX_BODY_JOINTS)  # 21
+#: SMPL-X's canonical body axes (x = the body's left, y = up, z = forward) as columns in a Z-up world
+#: facing +x (the G1 pelvis convention): an upright subject's root orientation; ``R_root = R_pelvis @ M``
+SMPLX_CANONICAL_TO_ZUP = ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
 
 FRAME_DIMS = {
     "robot": robot.NUM_JOINTS,  # 29

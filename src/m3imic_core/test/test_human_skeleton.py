@@ -6,7 +6,7 @@ import pytest
 from m3imic_core import human_skeleton as hs
 from m3imic_core import rotations as rot
 
-UPRIGHT_FACING_X = rot.matrix_to_quat(np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]]))
+UPRIGHT_FACING_X = hs.UPRIGHT_ROOT_WXYZ
 
 
 def test_rest_pose_is_a_t_pose_standing_upright():

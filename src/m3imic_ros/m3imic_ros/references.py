@@ -58,7 +58,7 @@ MESSAGE_TYPES = {"robot": RobotReference, "human": HumanPoseReference, "ee": End
 
 # SMPL-X canonical body axes (x left, y up, z forward) as columns in a Z-up
 # world facing +x: R_smplx_root = R_pelvis @ M (m3imic_train.data.smplx).
-SMPLX_CANONICAL_TO_ZUP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+SMPLX_CANONICAL_TO_ZUP = np.array(layout.SMPLX_CANONICAL_TO_ZUP)
 _Q_M_CONJ = rot.quat_conjugate(rot.matrix_to_quat(SMPLX_CANONICAL_TO_ZUP))
 
 

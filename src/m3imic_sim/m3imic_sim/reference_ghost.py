@@ -57,7 +57,7 @@ class ReferenceGhost:
         self._ee: tuple[np.ndarray, np.ndarray, np.ndarray] | None = (
             None  # local pos, quat, root quat
         )
-        self._human: tuple[np.ndarray, np.ndarray] | None = None  # body pose (21, 3), root wxyz
+        self._human: np.ndarray | None = None  # (22, 3) skeleton joints, pelvis at the origin
         self._err_sum = 0.0
         self._err_n = 0
         self.last_error_mm: float | None = None
@@ -109,13 +109,12 @@ class ReferenceGhost:
     ) -> None:
         """Frame 0 of a human reference: (21, 3) SMPL-X axis-angles and the root's wxyz (Z-up world);
         raises :class:`PoseError` (ghost unchanged) if it cannot be posed."""
-        aa = np.asarray(body_pose, dtype=np.float64)
-        r = np.asarray(root_quat_wxyz, dtype=np.float64)
         try:
-            human_skeleton.joint_positions(aa, r)
+            self._human = human_skeleton.joint_positions(
+                body_pose, root_quat_wxyz, scale=human_skeleton.SCALE_TO_G1
+            )
         except human_skeleton.SkeletonError as e:
             raise PoseError(str(e)) from e
-        self._human = (aa, r / np.linalg.norm(r))
         self.modality, self.clip_time = "human", clip_time
         self._ee = None
 
@@ -192,10 +191,7 @@ class ReferenceGhost:
         pelvis; empty without a human reference."""
         if self._human is None:
             return np.empty((0, 3))
-        aa, r = self._human
-        return human_skeleton.joint_positions(
-            aa, r, np.asarray(pelvis_pos), scale=human_skeleton.SCALE_TO_G1
-        )
+        return self._human + np.asarray(pelvis_pos, dtype=np.float64)
 
     def ee_world(self, pelvis_pos: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
         """(world position, 3x3 rotation) of each end-effector target, placed at the robot's pelvis."""

@@ -129,11 +129,10 @@ def test_rendered_frame_shows_the_ghost(tmp_path):
 
 
 def _upright_facing_x_wxyz() -> np.ndarray:
-    """SMPL-X root orientation of a subject standing upright facing +x (canonical left/up/forward
-    axes onto world +y/+z/+x)."""
-    from m3imic_core import rotations as rot
+    """SMPL-X root orientation of a subject standing upright facing +x."""
+    from m3imic_core import human_skeleton
 
-    return rot.matrix_to_quat(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]))
+    return human_skeleton.UPRIGHT_ROOT_WXYZ
 
 
 def test_human_reference_draws_a_skeleton_at_the_robot_pelvis(sim):

@@ -78,7 +78,7 @@ class ViewState:
     reference: str = ""  # "robot" | "ee" | "human" | ""
     reference_clip_time: float | None = None
     ee: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # local pos, quat, root quat
-    human: tuple[np.ndarray, np.ndarray] | None = None  # SMPL-X body pose (21, 3), root wxyz
+    human: np.ndarray | None = None  # (22, 3) human reference's skeleton joints, pelvis at origin
     policy: dict = field(default_factory=dict)
     sim: dict = field(default_factory=dict)
     rejected: int = 0
@@ -133,13 +133,12 @@ class ViewState:
     ) -> None:
         """Frame 0 of a human reference: (21, 3) SMPL-X axis-angles and the root's wxyz (Z-up world);
         raises PoseError (state unchanged) if it cannot be posed."""
-        aa = np.asarray(body_pose, float)
-        r = np.asarray(root_quat_wxyz, float)
         try:
-            human_skeleton.joint_positions(aa, r)
+            self.human = human_skeleton.joint_positions(
+                body_pose, root_quat_wxyz, scale=human_skeleton.SCALE_TO_G1
+            )
         except human_skeleton.SkeletonError as e:
             raise PoseError(str(e)) from e
-        self.human = (aa, r / np.linalg.norm(r))
         self.reference, self.reference_clip_time, self.ee = "human", clip_time, None
         self.reference_version += 1
 
@@ -169,15 +168,7 @@ class ViewState:
         robot's pelvis at the G1's size (m3imic_core.human_skeleton); None without one."""
         if self.reference != "human" or self.human is None:
             return None
-        aa, r = self.human
-        joints = human_skeleton.joint_positions(aa, r, self.base[0], human_skeleton.SCALE_TO_G1)
-        return np.stack(
-            [
-                joints[[p for p, _ in human_skeleton.BONES]],
-                joints[[c for _, c in human_skeleton.BONES]],
-            ],
-            axis=1,
-        )
+        return (self.human + self.base[0])[np.asarray(human_skeleton.BONES)]
 
     def tracking_error_mm(self) -> float | None:
         """E_mpkpe of the robot against the robot-modality ghost (the evaluation's definition)."""

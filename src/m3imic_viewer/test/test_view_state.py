@@ -139,12 +139,11 @@ def test_follow_camera_keeps_the_offset_and_tracks_the_pelvis():
 
 def test_human_reference_is_a_stick_figure_at_the_robot_pelvis():
     from m3imic_core import human_skeleton
-    from m3imic_core import rotations as rot
 
     st = ViewState()
     assert st.human_skeleton() is None
     st.set_base([2.0, 1.0, 0.8], [1, 0, 0, 0])
-    upright = rot.matrix_to_quat(np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]]))  # facing +x
+    upright = human_skeleton.UPRIGHT_ROOT_WXYZ  # facing +x
     v0 = st.reference_version
     st.set_human_reference(np.zeros((21, 3)), upright, 1.0)
     seg = st.human_skeleton()

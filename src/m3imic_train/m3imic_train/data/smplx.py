@@ -43,12 +43,10 @@ import numpy as np
 
 from m3imic_core import layout
 from m3imic_core import rotations as rot
-
-JOINTS: tuple[str, ...] = ("pelvis",) + layout.SMPLX_BODY_JOINTS  # 22
-PARENTS: tuple[int, ...] = (-1,) + layout.SMPLX_PARENTS  # index into JOINTS
+from m3imic_core.human_skeleton import JOINTS, PARENTS  # noqa: F401  (22 joints, pelvis first)
 
 #: canonical SMPL-X axes (left, up, forward) as columns in a Z-up world facing +x
-CANONICAL_TO_ZUP = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+CANONICAL_TO_ZUP = np.array(layout.SMPLX_CANONICAL_TO_ZUP)
 
 #: the G1 link whose orientation drives each SMPL-X joint (None: rigid with parent)
 G1_LINK_FOR_JOINT: dict[str, str | None] = {
