@@ -23,6 +23,7 @@ policy_node:
     start_max_joint_error: 0.6       # rad, refuse to start on a robot reference farther away
     start_max_ee_error: 0.3          # m, refuse to start on an ee reference farther away
     max_invalid_streak: 10           # consecutive invalid inputs -> DAMPING
+    invalid_streak_duration: 0.1     # s, ... and no valid sample of that state stream for this long
     lockstep_reference_wait: 0.0     # s (wall) per tick, use_sim_time: hold a tick until its period's window arrives; 0 = off
     lockstep_first_window_wait: 0.0  # lockstep: hold the first tick for the first window, at most this long [s]; bringup: 10
     status_rate: 10.0                # Hz, /policy/status (wall clock)

@@ -82,6 +82,9 @@ class ControllerConfig:
     reference_hold_timeout: float = 1.0
     state_timeout: float = 0.25  # s; older robot state -> DAMPING
     max_invalid_streak: int = 10
+    # s; a state stream's streak trips only once its last valid sample is this old: a burst of forged
+    # messages between two valid samples (a flood on a loaded machine) must not damp a working robot
+    invalid_streak_duration: float = 0.1
     auto_enable: bool = False
     reference_limits: ri.Limits = field(default_factory=ri.Limits)
     safety: SafetyLimits = field(default_factory=SafetyLimits)
@@ -546,6 +549,13 @@ class PolicyController:
             return False
         return 0.5 * period < self.reference_age(now) <= self.cfg.reference_timeout
 
+    def _state_streak(self, streak: int, last_valid: tuple | None, now: float) -> int:
+        """A state stream's invalid streak as the state machine sees it: 0 while that stream's last
+        valid sample is younger than ``invalid_streak_duration`` (the robot still runs on a good one)."""
+        if last_valid is not None and now - last_valid[-1] < self.cfg.invalid_streak_duration:
+            return 0
+        return streak
+
     def _inputs(
         self, st: RobotState | None, state_ok: bool, ref: ri.ReferenceWindow | None, now: float
     ) -> Inputs:
@@ -565,7 +575,9 @@ class PolicyController:
             fallen=bool(fallen),
             fall_reason=fallen,
             invalid_streak=max(
-                self.joints_invalid_streak, self.imu_invalid_streak, self.policy_invalid_streak
+                self._state_streak(self.joints_invalid_streak, self._joints, now),
+                self._state_streak(self.imu_invalid_streak, self._imu, now),
+                self.policy_invalid_streak,
             ),
         )
 

@@ -97,6 +97,12 @@ class NodeConfig:
         0.3, "refuse to start on an ee reference whose links are farther [m]", 0.0, 5.0
     )
     max_invalid_streak: int = _p(10, "consecutive invalid inputs before DAMPING", 1, 100000)
+    invalid_streak_duration: float = _p(
+        0.1,
+        "a robot-state stream's invalid streak trips only once its last valid sample is this old [s]",
+        0.0,
+        10.0,
+    )
     lockstep_reference_wait: float = _p(
         0.0,
         "use_sim_time only: while enabled, hold a tick whose reference is fresh but older than half "
@@ -224,6 +230,7 @@ class NodeConfig:
             reference_hold_timeout=self.reference_hold_timeout,
             state_timeout=self.state_timeout,
             max_invalid_streak=self.max_invalid_streak,
+            invalid_streak_duration=self.invalid_streak_duration,
             auto_enable=self.auto_enable,
             reference_limits=ri.Limits(
                 future_tolerance=self.reference_future_tolerance,

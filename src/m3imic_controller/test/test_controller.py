@@ -321,6 +321,27 @@ def test_each_state_stream_resets_only_its_own_invalid_streak(runner):
     assert loop  # (the loop only brought it to STANDBY)
 
 
+def test_a_burst_of_broken_joint_states_between_valid_ones_does_not_damp(runner):
+    """A flood put ten forged /joint_states between two valid samples of a CPU-starved sim and the
+    streak alone latched DAMPING on a working robot. The streak now also needs the stream's last valid
+    sample to be ``invalid_streak_duration`` old; a stream that stays broken still trips."""
+    ctl = make(runner, max_invalid_streak=3)
+    Loop(ctl).step(60)
+    t = 1.2
+    ctl.on_joint_state(NAMES, robot.DEFAULT_JOINT_POS, np.zeros(29), t)
+    ctl.on_imu((0, 0, 0, 1), (0, 0, 0), t)
+    for i in range(50):  # 50 forged in 5 ms
+        ctl.on_joint_state(NAMES, np.full(29, np.nan), np.zeros(29), t + 1e-4 * i)
+    ctl.on_imu((0, 0, 0, 1), (0, 0, 0), t + 0.005)
+    ctl.tick(t + 0.005)
+    assert ctl.sm.state is not State.DAMPING and ctl.joints_invalid_streak == 50
+    t2 = t + ctl.cfg.invalid_streak_duration + 0.001  # still broken, and no valid sample since
+    ctl.on_joint_state(NAMES, np.full(29, np.nan), np.zeros(29), t2)
+    ctl.on_imu((0, 0, 0, 1), (0, 0, 0), t2)
+    ctl.tick(t2)
+    assert ctl.sm.state is State.DAMPING and "51 invalid inputs" in ctl.sm.reason
+
+
 def test_joint_states_without_velocities_are_differenced():
     """sensor_msgs/JointState allows an empty velocity array: velocities then come from positions."""
     from m3imic_controller.state_inputs import JointStateMapper
