@@ -30,7 +30,7 @@ from m3imic_msgs.msg import JointCommand
 from m3imic_ros import convert
 from m3imic_ros.node_main import run_node
 from m3imic_ros.parameters import declare_table
-from unitree_hg.msg import LowCmd, LowState, MotorCmd
+from unitree_hg.msg import LowCmd, LowState
 
 # The robot's streams: reliable, as Unitree's own ROS 2 examples subscribe and publish them.
 QOS_LOW = QoSProfile(
@@ -63,15 +63,15 @@ class BridgeNode(Node):
         # lockstep (command_rate 0): every command is a period, none may be dropped
         cmd_qos = QOS_LOWCMD if c.command_rate == 0 else QOS_LOW
         self.create_subscription(JointCommand, "/joint_command", self._on_command, cmd_qos)
-        self.create_subscription(LowState, "/lowstate", self._on_lowstate, QOS_LOW)
+        # the robot's streams travel as CDR bytes (ll.LOWSTATE_CDR): rclpy's message objects would
+        # cost ~1.5 ms per LowState and LowCmd, most of a core at 500 Hz
+        self.create_subscription(LowState, "/lowstate", self._on_lowstate, QOS_LOW, raw=True)
         self.create_service(SetBool, "/bridge/enable", self._on_enable)
         if c.command_rate > 0:
             self.create_timer(1.0 / c.command_rate, self._send)
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0, self._publish_diagnostics, clock=self._wall)
 
-        self._lowcmd = LowCmd()
-        self._lowcmd.motor_cmd = [MotorCmd() for _ in range(ll.NUM_MOTORS)]
         self._js = JointState(name=list(self.core.map.joint_names))
         self._imu = Imu()
         self._imu.header.frame_id = c.imu_frame
@@ -110,9 +110,9 @@ class BridgeNode(Node):
         )
 
     # -------------------------------------------------------------- callbacks
-    def _on_lowstate(self, msg: LowState) -> None:
+    def _on_lowstate(self, data: bytes) -> None:
         try:
-            rec = ll.lowstate_from_msg(msg)
+            rec = ll.LOWSTATE_CDR.decode(data)
         except ValueError as e:
             self.core.states += 1
             self.core.states_dropped += 1
@@ -163,8 +163,7 @@ class BridgeNode(Node):
         self._log_events()
         if rec is None:
             return
-        ll.lowcmd_to_msg(rec, self._lowcmd)
-        self.pub_lowcmd.publish(self._lowcmd)
+        self.pub_lowcmd.publish(ll.LOWCMD_CDR.encode(rec))
 
     def _on_enable(self, req: SetBool.Request, res: SetBool.Response) -> SetBool.Response:
         res.success, res.message = self.core.set_enabled(bool(req.data), self.now())

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from m3imic_core import pd, robot
+from m3imic_core.cdr import CdrLayout
 
 NUM_MOTORS = 35  # motor slots in unitree_hg LowCmd / LowState
 MODE_PR = 0  # LowCmd.mode_pr: ankles and waist commanded as pitch / roll joints (AB = 1: motors)
@@ -110,6 +111,10 @@ LOWSTATE_DTYPE = np.dtype(
         "itemsize": 2092,
     }
 )
+
+#: the messages' wire layouts: the nodes subscribe and publish them as bytes (see m3imic_core.cdr)
+LOWCMD_CDR = CdrLayout(LOWCMD_DTYPE, "unitree_hg/LowCmd")
+LOWSTATE_CDR = CdrLayout(LOWSTATE_DTYPE, "unitree_hg/LowState")
 
 # ----------------------------------------------------------------------------------------- CRC ---
 _BITREV8 = np.array([int(f"{i:08b}"[::-1], 2) for i in range(256)], dtype=np.uint8)
@@ -221,6 +226,8 @@ def command_record(
 
 
 # ------------------------------------------------------------ ROS message <-> record (duck-typed) ---
+# The nodes use the wire layouts above; these serve code that holds message objects (a test's
+# subscriber, a bag reader) and check the layouts against rclpy's own serializer.
 _MOTOR_CMD_FIELDS = ("mode", "q", "dq", "tau", "kp", "kd", "reserve")
 _MOTOR_STATE_SCALARS = ("mode", "q", "dq", "ddq", "tau_est", "vol", "motorstate")
 _MOTOR_STATE_ARRAYS = ("temperature", "sensor", "reserve")

@@ -5,7 +5,8 @@ Wired by :class:`m3imic_sim.sim_node.SimNode` in place of ``/joint_command`` in 
 per motor (:func:`m3imic_sim.lowlevel.command_from_lowcmd`), ``/lowstate`` (``unitree_hg/LowState``)
 out at every state publication (``state_rate`` in realtime, once per period in lockstep). Lockstep
 advances one control period per valid LowCmd, so the bridge in front of it runs with
-``command_rate:=0`` (one LowCmd per ``/joint_command``).
+``command_rate:=0`` (one LowCmd per ``/joint_command``). Both streams travel as CDR bytes
+(:data:`m3imic_core.g1_lowlevel.LOWCMD_CDR`): rclpy's message objects cost ~1 ms a LowState.
 """
 
 from __future__ import annotations
@@ -28,28 +29,26 @@ class LowLevelInterface:
     """/lowcmd in, /lowstate out, for a :class:`~m3imic_sim.sim_node.SimNode`."""
 
     def __init__(self, node, command_qos: QoSProfile) -> None:
-        from unitree_hg.msg import LowCmd, LowState, MotorState
+        from unitree_hg.msg import LowCmd, LowState
 
         self.node = node
         self.pub = node.create_publisher(LowState, "/lowstate", QOS_LOWSTATE)
-        node.create_subscription(LowCmd, "/lowcmd", self._on_lowcmd, command_qos)
-        self.msg = LowState()
-        self.msg.motor_state = [MotorState() for _ in range(ll.NUM_MOTORS)]
+        node.create_subscription(LowCmd, "/lowcmd", self._on_lowcmd, command_qos, raw=True)
         self._rec = np.zeros((), dtype=ll.LOWSTATE_DTYPE)
 
-    def _on_lowcmd(self, msg) -> None:
+    def _on_lowcmd(self, data: bytes) -> None:
         n, sim = self.node, self.node.sim
         sim.commands_received += 1
         try:
-            cmd = command_from_lowcmd(ll.lowcmd_from_msg(msg))
+            cmd = command_from_lowcmd(ll.LOWCMD_CDR.decode(data))
         except (CommandError, ValueError) as e:
             n.reject_command(str(e))
             return
         n.accept_command(cmd)
 
-    def publish(self) -> object:
-        """Publish the sim's current state as /lowstate; return the message (for repeats)."""
+    def publish(self) -> bytes:
+        """Publish the sim's current state as /lowstate; return the serialized message (for repeats)."""
         lowstate_record(self.node.sim, self._rec)
-        ll.lowstate_to_msg(self._rec, self.msg)
-        self.pub.publish(self.msg)
-        return self.msg
+        data = ll.LOWSTATE_CDR.encode(self._rec)
+        self.pub.publish(data)
+        return data
