@@ -69,7 +69,8 @@ class StackConfig:
     sim_params: dict = field(default_factory=dict)  # extra sim_node parameters
     policy_params: dict = field(default_factory=dict)  # extra policy_node parameters
     reference_params: dict = field(default_factory=dict)
-    # the robot's own message path: sim_node interface:=lowlevel behind g1_bridge_node (lockstep only)
+    # the robot's own message path: sim_node interface:=lowlevel behind g1_bridge_node (lockstep:
+    # one LowCmd per command; realtime: LowCmd at 500 Hz on the sim's /clock, as on the robot)
     bridge: bool = False
     bridge_params: dict = field(default_factory=dict)
     record_path: str = ""  # a rosbag2 folder (MCAP) to record every topic into ('' = off)

@@ -1,0 +1,109 @@
+"""The robot's message path in real time, as on the G1: the bridge streams LowCmd at 500 Hz.
+
+``sim_node interface:=lowlevel`` paced to the wall clock publishes LowState at its state rate and
+``/clock``; ``g1_bridge_node`` (on sim time, ``command_rate`` 500 Hz, the rate of Unitree's own
+low-level examples) resends the newest command sealed with its CRC, turns LowState into
+``/joint_states`` + ``/imu``, and its watchdog damps the robot when the commands stop.
+
+* tracking: the built-in walk, 2 s, free-standing, each modality, through the bridge in real time
+  — the direct real-time path's checks (tests/test_integration_realtime.py);
+* fault (the robot modality's run): the policy node killed (SIGKILL) — the bridge's watchdog sends
+  damping LowCmds (kp = 0 on every motor) within its timeout, and the robot is never commanded a
+  non-finite value.
+
+The test's own LowCmd reader takes the bytes (``raw=True``) as the sim does: 500 rclpy message
+objects a second would cost it a sixth of a core.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+import rosutil
+
+rosutil.require_workspace(
+    (
+        "m3imic_msgs",
+        "unitree_hg",
+        "m3imic_sim",
+        "m3imic_bridge",
+        "m3imic_reference",
+        "m3imic_controller",
+        "m3imic_bringup",
+    )
+)
+
+from m3imic_bringup.clips import ReferenceClip  # noqa: E402
+from m3imic_bringup.stack import StackConfig, StackRun  # noqa: E402
+from m3imic_core import g1_lowlevel as ll  # noqa: E402
+from m3imic_core import robot  # noqa: E402
+
+SECONDS = 2.0
+MAX_MPKPE_MM = 90.0  # as the direct real-time path on a loaded 2-core machine
+
+
+@pytest.mark.parametrize("modality", ["robot", "human", "ee"])
+def test_bridge_path_tracks_in_real_time(modality, ros_graph, start_node, tmp_path):
+    from unitree_hg.msg import LowCmd
+
+    cfg = StackConfig(
+        modality=modality, seconds=SECONDS, clock_mode="realtime", workdir=tmp_path, bridge=True
+    )
+    run = StackRun(cfg, start_node, ros_graph.context, clip=ReferenceClip.load())
+    lowcmds: list[tuple[float, np.ndarray]] = []
+    try:
+        run.start(startup_timeout=240.0)
+        node = run.monitor.node
+        node.create_subscription(
+            LowCmd,
+            "/lowcmd",
+            lambda data: lowcmds.append((time.monotonic(), ll.LOWCMD_CDR.decode(data))),
+            50,
+            raw=True,
+        )
+        assert run.run_to_end(timeout=120.0), (
+            f"only {len(run.recorder.frames)} of {run.recorder.last_frame} frames"
+        )
+        res = run.result()
+        assert res["nonfinite_commands"] == 0
+        assert "TRACKING" in res["policy_states"] and "DAMPING" not in res["policy_states"]
+        first = res["first_tracking_frame"]
+        assert first is not None and first <= 10, (first, res["untracked_frames"][:10])
+        assert res["success"], f"{res['failure_reasons']} at {res['failure_time_s']} s"
+        assert res["mpkpe_mm"] < MAX_MPKPE_MM, f"E_mpkpe {res['mpkpe_mm']:.1f} mm"
+
+        # the bridge streams: many LowCmds per 50 Hz command, each sealed, none non-finite
+        run.spin_for(1.0)
+        t = np.array([s for s, _ in lowcmds])
+        assert len(t) > 100, f"{len(t)} LowCmds in the last second and a half"
+        rate = (len(t) - 1) / (t[-1] - t[0])
+        assert rate > 100.0, f"LowCmd at {rate:.0f} Hz (command_rate 500)"
+        for _, rec in lowcmds[-50:]:
+            assert ll.crc_ok(rec)
+            assert np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
+        if modality == "robot":
+            _kill_policy_expect_damping(run, lowcmds)
+    finally:
+        run.close()
+
+
+def _kill_policy_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.ndarray]]) -> None:
+    """The policy dies: the watchdog damps within its timeout (0.1 s default) plus scheduling."""
+    n0 = len(lowcmds)
+    run._stopped.add("policy_node")  # killed on purpose: not an unexpected exit
+    t_kill = time.monotonic()
+    run.procs["policy_node"].proc.kill()
+
+    def damping(rec: np.ndarray) -> bool:
+        return bool(np.all(rec["motor_cmd"]["kp"][: robot.NUM_JOINTS] == 0.0))
+
+    assert run.spin_until(lambda: any(damping(r) for _, r in lowcmds[n0:]), 10.0), (
+        "no damping LowCmd after the policy was killed"
+    )
+    t_damp = next(s for s, r in lowcmds[n0:] if damping(r))
+    print(f"damping LowCmd {1000 * (t_damp - t_kill):.0f} ms after the kill")
+    assert t_damp - t_kill < 2.0
+    for _, rec in lowcmds[n0:]:
+        assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
