@@ -107,3 +107,24 @@ def _kill_policy_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.nda
     assert t_damp - t_kill < 2.0
     for _, rec in lowcmds[n0:]:
         assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
+
+
+def test_teleop_gantry_start_through_the_bridge(ros_graph, start_node, tmp_path):
+    """The real-robot start: the robot hangs damped behind the bridge, the operator enables the
+    bridge, the policy ramps to STANDBY, the rig streams, enable, TRACKING, the gantry is lowered,
+    and the robot stands — every command through LowCmd / LowState."""
+    from m3imic_bringup.teleop import TeleopConfig, TeleopRun
+
+    cfg = TeleopConfig(seconds=3.0, live_mode="hold", lead_in=30.0, ramp_duration=1.0, bridge=True)
+    run = TeleopRun(cfg, start_node, ros_graph.context)
+    try:
+        run.start(startup_timeout=240.0)
+        ok = run.run_live()
+        res = run.teleop_result(ok)
+    finally:
+        run.close()
+    assert ok and not res["fell"], res["events"]
+    assert any("bridge enabled" in e for _, e in res["events"]), res["events"]
+    states = res["policy_states"]
+    assert states[states.index("STANDBY") :][:2] == ["STANDBY", "TRACKING"], states
+    assert "DAMPING" not in states and res["nonfinite_commands"] == 0, states

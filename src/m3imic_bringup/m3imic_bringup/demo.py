@@ -181,6 +181,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--hold-base", action="store_true", help="hold the pelvis on the sim's gantry")
     ap.add_argument(
+        "--bridge",
+        action="store_true",
+        help="the real robot's message path: g1_bridge_node in front of a sim speaking LowCmd/LowState",
+    )
+    ap.add_argument(
         "--policy", default="", help="policy artifact (default: the shipped default.safetensors)"
     )
     ap.add_argument("--out", type=Path, default=Path("outputs/demo"), help="output folder")
@@ -224,7 +229,8 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"[demo] clip {clip.path} ({clip.num_frames} frames at 50 fps, {clip.duration:.2f} s); tracking "
         f"{min(a.seconds, clip.duration):.2f} s, {'realtime' if a.realtime else 'lockstep'}"
-        f"{', base held' if a.hold_base else ', free base'}; output {out}"
+        f"{', base held' if a.hold_base else ', free base'}"
+        f"{', through g1_bridge_node' if a.bridge else ''}; output {out}"
     )
     try:
         lease = domain_for_run()
@@ -252,6 +258,7 @@ def main(argv: list[str] | None = None) -> int:
                 workdir=out,
                 record_path=str(bag),
                 viewer_port=a.view,
+                bridge=a.bridge,
             )
             if a.view:
                 print(f"[demo] live view: http://localhost:{a.view} (open it in a browser)")
@@ -318,7 +325,7 @@ def teleop_main(a) -> int:
     """``demo --teleop``: the gantry sequence of :mod:`m3imic_bringup.teleop`, then a verdict."""
     import rclpy
 
-    from .teleop import STEPS, TeleopConfig, TeleopRun
+    from .teleop import BRIDGE_STEP, STEPS, TeleopConfig, TeleopRun
 
     out = a.out.resolve()
     out.mkdir(parents=True, exist_ok=True)
@@ -329,7 +336,7 @@ def teleop_main(a) -> int:
         return 2
     user_domain = isinstance(lease, UserDomain)
     print(f"[demo] teleop on ROS_DOMAIN_ID {lease.domain_id}; the sequence, as a person types it:")
-    for what, cmd in STEPS:
+    for what, cmd in (BRIDGE_STEP, *STEPS) if a.bridge else STEPS:
         print(f"[demo]   {what}\n[demo]     $ {cmd}")
     cfg = TeleopConfig(
         clip=a.clip,
@@ -338,6 +345,7 @@ def teleop_main(a) -> int:
         policy=a.policy,
         rig=not a.no_rig,
         video_path="" if a.no_video else str(out / "teleop.mp4"),
+        bridge=a.bridge,
     )
     launch = launcher(lease.domain_id, out / "logs", user_domain)
     context = rclpy.Context()

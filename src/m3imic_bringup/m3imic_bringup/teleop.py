@@ -52,6 +52,14 @@ STEPS = (
 )
 
 
+#: the step a real G1 adds before the first of STEPS (bridge README, gantry procedure)
+BRIDGE_STEP = (
+    "the hanging robot's low-level link: g1_bridge_node, enabled by the operator (damping)",
+    "ros2 run m3imic_bridge g1_bridge_node && "
+    'ros2 service call /bridge/enable std_srvs/srv/SetBool "{data: true}"',
+)
+
+
 @dataclass
 class TeleopConfig:
     clip: str = ""  # the rig stand-in's clip ('' = registry default)
@@ -64,6 +72,9 @@ class TeleopConfig:
     video_path: str = ""
     rig: bool = True  # False: a real rig publishes /mocap/poses
     extra_policy_params: dict = field(default_factory=dict)
+    # the robot's message path: the sim speaks LowCmd / LowState behind g1_bridge_node, which the
+    # operator enables while the robot hangs damped, as on a real G1 (bridge README, gantry procedure)
+    bridge: bool = False
 
 
 def teleop_specs(cfg: TeleopConfig) -> dict[str, tuple[str, str, dict]]:
@@ -87,8 +98,11 @@ def teleop_specs(cfg: TeleopConfig) -> dict[str, tuple[str, str, dict]]:
         "use_sim_time": True,
         "align_source": "imu",
     }
-    specs = {
-        "sim_node": ("m3imic_sim", "sim_node", sim),
+    specs = {"sim_node": ("m3imic_sim", "sim_node", sim)}
+    if cfg.bridge:
+        sim["interface"] = "lowlevel"
+        specs["bridge"] = ("m3imic_bridge", "g1_bridge_node", {"use_sim_time": True})
+    specs |= {
         "policy_node": ("m3imic_controller", "policy_node", pol),
         "reference": ("m3imic_reference", "mocap_ee_node", ref),
     }
@@ -158,6 +172,10 @@ class TeleopRun(StackRun):
         m = self.monitor
         self._event(STEPS[0][0])
         self.start_node("sim_node")
+        if "bridge" in self.specs:
+            self.start_node("bridge")
+            self.enable_bridge()
+            self._event("bridge enabled: the hanging robot is damped")
         self.start_node("policy_node")
         self._wait(lambda: self._policy() == "STANDBY", startup_timeout, "STANDBY")
         self._event("STANDBY on the gantry")
