@@ -28,10 +28,10 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
 
     from rclpy.serialization import deserialize_message, serialize_message
-    from unitree_hg.msg import LowCmd, LowState, MotorCmd, MotorState
 
     from m3imic_core import g1_lowlevel as ll
     from m3imic_core import pd
+    from unitree_hg.msg import LowCmd, LowState, MotorCmd, MotorState
 
     cmd = ll.command_record(pd.JointCommand.hold(), ll.MotorMap.for_variant("g1_29dof"), 5)
     cmd_msg = LowCmd()

@@ -58,6 +58,16 @@ def main(argv: list[str] | None = None) -> int:
         metavar="NAME:=VALUE",
         help="a policy_node parameter for the run (repeatable), e.g. max_invalid_streak:=20",
     )
+    ap.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        metavar="PRIO",
+        help="run as on a robot: policy_node with config/realtime.yaml at SCHED_FIFO PRIO, sim_node "
+        "(the robot's own computer, which shares no CPU with a training run) under chrt -f PRIO; "
+        "0 = normal scheduling",
+    )
+    ap.add_argument("--beside", default="", help="what runs beside the soak, for the report")
     ap.add_argument("--out", type=Path, default=Path("docs/reliability.md"))
     ap.add_argument(
         "--logs", type=Path, default=None, help="node logs (default: a temporary folder)"
@@ -97,6 +107,15 @@ def main(argv: list[str] | None = None) -> int:
         if not sep or not name:
             ap.error(f"--policy-param {item!r}: want NAME:=VALUE")
         policy_params[name] = yaml.safe_load(value)  # 10 -> int, 0.5 -> float, true -> bool
+    sim_prefix: tuple[str, ...] = ()
+    if a.realtime_priority:
+        overlay = Path(__file__).resolve().parents[1] / "src/m3imic_controller/config/realtime.yaml"
+        policy_params = {
+            **yaml.safe_load(overlay.read_text())["policy_node"]["ros__parameters"],
+            **policy_params,
+            "realtime_priority": a.realtime_priority,
+        }
+        sim_prefix = ("chrt", "-f", str(a.realtime_priority))
     nodes = {
         "sim_node": NodeProcess(
             "m3imic_sim",
@@ -104,6 +123,7 @@ def main(argv: list[str] | None = None) -> int:
             parameters={"clock_mode": "realtime", "hold_base": True},
             log_dir=logs,
             env=env,
+            prefix=sim_prefix,
         ),
         "joint_replay_node": NodeProcess(
             "m3imic_reference",
@@ -269,6 +289,7 @@ def main(argv: list[str] | None = None) -> int:
             "",
             f"`python bench/soak.py --minutes {a.minutes:g} --flood-rate {a.flood_rate:g}"
             + "".join(f" --policy-param {x}" for x in a.policy_param)
+            + (f" --realtime-priority {a.realtime_priority}" if a.realtime_priority else "")
             + "` (real time, pelvis on the "
             "gantry, one-minute cycles: steady, a flood of malformed input, a `kill -9` and restart of the policy node).",
             "",
@@ -276,6 +297,8 @@ def main(argv: list[str] | None = None) -> int:
             "|---|---|",
             f"| duration | {minutes:.1f} min |",
             f"| machine | {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end |",
+            f"| beside it | {a.beside or 'nothing named'} |",
+            f"| scheduling | {f'SCHED_FIFO {a.realtime_priority}: policy_node (config/realtime.yaml), sim_node (chrt)' if a.realtime_priority else 'normal (every process)'} |",
             *(f"| malformed messages tried, {k} | {v} |" for k, v in sorted(tried.items())),
             f"| faults injected: policy node kill -9 + restart | {stats['policy_kills']} |",
             f"| joint commands checked | {stats['commands']} |",

@@ -171,8 +171,10 @@ class NodeProcess:
         node_name: str | None = None,
         log_dir: Path = Path("."),
         env: dict | None = None,
+        prefix: tuple[str, ...] = (),
     ) -> None:
-        cmd = [str(executable(package, exe)), "--ros-args"]
+        # prefix: a wrapper the node runs under, e.g. ("chrt", "-f", "50") for SCHED_FIFO
+        cmd = [*prefix, str(executable(package, exe)), "--ros-args"]
         if node_name:
             cmd += ["-r", f"__node:={node_name}"]
         cmd += param_args(parameters)
