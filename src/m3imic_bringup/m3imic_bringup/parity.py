@@ -1,6 +1,7 @@
-"""Sim-to-sim parity: one artifact and one clip, (a) in the training environment, (b) through ROS.
+"""Sim-to-sim parity: one artifact on one or more clips, (a) in the training environment, (b) through ROS.
 
-    ros2 run m3imic_bringup parity --modality all --seconds 4 --out docs/parity.md
+    ros2 run m3imic_bringup parity --modality all --seconds 4 --out docs/parity.md \\
+        --clip walk_forward_loop_002__A022 --clip data/m3imic_dataset/clips/<a dance clip>.npz
 
 (a) ``m3imic_train.env.M3imicEnv`` (evaluation config: no noise, no
 randomisation, no pushes; one environment) started at the clip's first
@@ -150,10 +151,80 @@ def _curve_row(mod: str, v: dict) -> str:
     return f"| {mod} | " + " | ".join(cells) + " |"
 
 
+def _clip_section(
+    clip: ReferenceClip, a, policy_params: dict, domain_id: int
+) -> tuple[list[str], dict]:
+    """Both sides on one clip, every modality asked for: the clip's markdown section and raw results."""
+    from .demo import run_one
+
+    mods = list(MODALITIES) if a.modality == "all" else [a.modality]
+    rows, cmp_rows, raw = [], [], {}
+    for mod in mods:
+        cfg = StackConfig(
+            modality=mod,
+            clip=str(clip.path),
+            seconds=a.seconds,
+            clock_mode="lockstep",
+            hold_base=a.hold_base,
+            policy=a.policy,
+            workdir=a.workdir.resolve(),
+            policy_params=policy_params,
+        )
+        t0 = time.monotonic()
+        for attempt in (1, 2):  # a run whose policy never took over is retried once (see the notes)
+            ros = run_one(cfg, clip, domain_id, a.workdir.resolve() / "logs", 900.0)
+            late = ros["first_tracking_frame"] is None or ros["first_tracking_frame"] > 25
+            if not late:
+                break
+            print(
+                f"[parity] {mod}: attempt {attempt}: the policy "
+                f"{'never tracked' if ros['first_tracking_frame'] is None else 'started late'} "
+                f"(reference lag up to {ros['reference_lag_max_s']:.2f} s)"
+                + ("; again" if attempt == 1 else "; giving up")
+            )
+        ros["attempts"] = attempt
+        k = ros["first_tracking_frame"] or 0
+        train = training_env_run(a.policy, clip, mod, a.seconds, standby_frames=k)
+        c = compare(train, ros, a.tolerance)
+        if late:  # no policy on side (b): nothing to compare
+            c["pass"] = False
+        raw[mod] = {"training_env": train, "ros": ros, "comparison": c, "standby_frames": k}
+        rows += [("(a) training env", mod, train), ("(b) ROS graph, lockstep", mod, ros)]
+        r = c["relative"]
+        cmp_rows.append(
+            f"| {mod} | {k if not late else 'never tracked'} | {100 * r['mpkpe_mm']:.1f} % | {100 * r['mpjae_rad']:.1f} % | "
+            f"{100 * r['vel_mps']:.1f} % | {c['curve_max_abs_mm']:.1f} mm over {c['curve_frames']} frames | "
+            f"{1000 * ros['reference_lag_max_s']:.0f} ms | "
+            f"{'PASS' if c['pass'] else 'FAIL'} |"
+        )
+        print(f"[parity] {clip.name} {mod}: {cmp_rows[-1]}  ({time.monotonic() - t0:.0f} s)")
+    md = [
+        f"## {clip.name}, {min(a.seconds, clip.duration):.1f} s\n",
+        report.markdown_table(rows),
+        f"\n| modality | standby periods before the policy (b) | ΔE_mpkpe | ΔE_mpjae | ΔE_vel | max per-frame ΔE_mpkpe "
+        f"| reference lag behind /clock, max (b) | E_mpkpe within {100 * a.tolerance:.0f} % and same success |"
+        "\n|---|---|---|---|---|---|---|---|",
+        *cmp_rows,
+        "",
+        "Per-frame E_mpkpe (mm), (a) / (b), at a few clip frames:",
+        "",
+        "| modality | " + " | ".join(f"frame {f}" for f in CURVE_FRAMES) + " |",
+        "|---|" + "---|" * len(CURVE_FRAMES),
+        *(_curve_row(m, v) for m, v in raw.items()),
+        "",
+    ]
+    return md, raw
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="parity", description=__doc__.split("\n")[0])
     ap.add_argument("--modality", default="all", choices=[*MODALITIES, "all"])
-    ap.add_argument("--clip", default="", help="G1 clip (default: the registry default)")
+    ap.add_argument(
+        "--clip",
+        action="append",
+        default=[],
+        help="G1 clip (repeatable: a section each; default: the registry default)",
+    )
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--policy", default="")
     ap.add_argument(
@@ -176,82 +247,40 @@ def main(argv: list[str] | None = None) -> int:
         if not sep or not name:
             ap.error(f"--param expects NAME:=VALUE, got {kv!r}")
         policy_params[name] = yaml.safe_load(value)
-    from .demo import policy_description, run_one
+    from .demo import policy_description
 
     desc, prov = policy_description(a.policy)
-    clip = ReferenceClip.load(a.clip)
-    a.workdir.mkdir(parents=True, exist_ok=True)
-    mods = list(MODALITIES) if a.modality == "all" else [a.modality]
-    lease = DomainLease()
-    rows, cmp_rows, raw = [], [], {}
     try:
-        for mod in mods:
-            cfg = StackConfig(
-                modality=mod,
-                clip=str(clip.path),
-                seconds=a.seconds,
-                clock_mode="lockstep",
-                hold_base=a.hold_base,
-                policy=a.policy,
-                workdir=a.workdir.resolve(),
-                policy_params=policy_params,
-            )
-            t0 = time.monotonic()
-            for attempt in (
-                1,
-                2,
-            ):  # a run whose policy never took over is retried once (see the notes)
-                ros = run_one(cfg, clip, lease.domain_id, a.workdir.resolve() / "logs", 900.0)
-                late = ros["first_tracking_frame"] is None or ros["first_tracking_frame"] > 25
-                if not late:
-                    break
-                print(
-                    f"[parity] {mod}: attempt {attempt}: the policy "
-                    f"{'never tracked' if ros['first_tracking_frame'] is None else 'started late'} "
-                    f"(reference lag up to {ros['reference_lag_max_s']:.2f} s)"
-                    + ("; again" if attempt == 1 else "; giving up")
-                )
-            ros["attempts"] = attempt
-            k = ros["first_tracking_frame"] or 0
-            train = training_env_run(a.policy, clip, mod, a.seconds, standby_frames=k)
-            c = compare(train, ros, a.tolerance)
-            if late:  # no policy on side (b): nothing to compare
-                c["pass"] = False
-            raw[mod] = {"training_env": train, "ros": ros, "comparison": c, "standby_frames": k}
-            rows += [("(a) training env", mod, train), ("(b) ROS graph, lockstep", mod, ros)]
-            r = c["relative"]
-            cmp_rows.append(
-                f"| {mod} | {k if not late else 'never tracked'} | {100 * r['mpkpe_mm']:.1f} % | {100 * r['mpjae_rad']:.1f} % | "
-                f"{100 * r['vel_mps']:.1f} % | {c['curve_max_abs_mm']:.1f} mm over {c['curve_frames']} frames | "
-                f"{1000 * ros['reference_lag_max_s']:.0f} ms | "
-                f"{'PASS' if c['pass'] else 'FAIL'} |"
-            )
-            print(f"[parity] {mod}: {cmp_rows[-1]}  ({time.monotonic() - t0:.0f} s)")
+        clips = [ReferenceClip.load(c) for c in (a.clip or [""])]
+        limits = artifact.target_limits(
+            artifact.read_metadata(Path(a.policy) if a.policy else artifact.default_artifact_path())
+        )
+    except (FileNotFoundError, ValueError) as e:
+        print(f"[parity] {e}", file=sys.stderr)
+        return 2
+    a.workdir.mkdir(parents=True, exist_ok=True)
+    lease = DomainLease()
+    sections, raw = [], {}
+    try:
+        for clip in clips:
+            md, raw[clip.name] = _clip_section(clip, a, policy_params, lease.domain_id)
+            sections += md
     finally:
         lease.release()
+    clip_args = "".join(f" --clip {c}" for c in a.clip)
     md = [
-        f"# Sim-to-sim parity — {clip.name}, {min(a.seconds, clip.duration):.1f} s\n",
+        "# Sim-to-sim parity\n",
         f"{desc}\n",
         *(
             [f"policy_node parameters of (b) beyond the bringup's: {', '.join(a.param)}\n"]
             if a.param
             else []
         ),
-        "Written by `ros2 run m3imic_bringup parity` (`src/m3imic_bringup/m3imic_bringup/parity.py`). "
+        f"Written by `ros2 run m3imic_bringup parity --modality {a.modality} --seconds {a.seconds:g}{clip_args}` "
+        "(`src/m3imic_bringup/m3imic_bringup/parity.py`). "
         "(a) the training environment, (b) reference node → policy node → sim node in lockstep; both start "
         "at the clip's first frame at rest and are scored by `m3imic_core.tracking_metrics` on the same frames.\n",
-        report.markdown_table(rows),
-        f"\n| modality | standby periods before the policy (b) | ΔE_mpkpe | ΔE_mpjae | ΔE_vel | max per-frame ΔE_mpkpe "
-        f"| reference lag behind /clock, max (b) | E_mpkpe within {100 * a.tolerance:.0f} % and same success |"
-        "\n|---|---|---|---|---|---|---|---|",
-        *cmp_rows,
-        "",
-        "Per-frame E_mpkpe (mm), (a) / (b), at a few clip frames:",
-        "",
-        "| modality | " + " | ".join(f"frame {f}" for f in CURVE_FRAMES) + " |",
-        "|---|" + "---|" * len(CURVE_FRAMES),
-        *(_curve_row(m, v) for m, v in raw.items()),
-        "",
+        *sections,
         "Structural differences between (a) and (b), which the numbers above include:",
         "",
         "- Start: the sim is paused at the clip's first frame and resumed only once the policy holds the first "
@@ -264,16 +293,18 @@ def main(argv: list[str] | None = None) -> int:
         "- (a) reads body poses and velocities from MuJoCo sensors after `mujoco.rollout` (computed at the start "
         "of the last physics substep), (b) from `mj_kinematics` after the period (`Simulator.body_poses`): up to "
         "one 5 ms physics step apart.",
-        "- Not a difference: both clamp q* to the soft joint limits (90 % of the range), the policy node before it "
-        "commands, the training env (`env.clamp_targets`) before its PD.",
+        f"- Not a difference: both clamp q* to the artifact's `commands.target_limits` ({limits}), the policy "
+        "node before it commands, the training env before its PD.",
         "",
     ]
     a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text("\n".join(md))
+    tmp = a.out.with_name(a.out.name + ".tmp")
+    tmp.write_text("\n".join(md))
+    tmp.replace(a.out)
     (a.out.with_suffix(".json")).write_text(json.dumps(raw, indent=1))
     print("\n".join(md))
     print(f"[parity] wrote {a.out} and {a.out.with_suffix('.json')}")
-    return 0 if all(v["comparison"]["pass"] for v in raw.values()) else 1
+    return 0 if all(v["comparison"]["pass"] for c in raw.values() for v in c.values()) else 1
 
 
 if __name__ == "__main__":
