@@ -1,7 +1,7 @@
 """Sim-to-sim parity: one artifact on one or more clips, (a) in the training environment, (b) through ROS.
 
     ros2 run m3imic_bringup parity --modality all --seconds 4 --out docs/parity.md \\
-        --clip walk_forward_loop_002__A022 --clip data/m3imic_dataset/clips/<a dance clip>.npz
+        --clip WalkandRun/walk_forward_loop_002__A022.npz --clip data/m3imic_dataset/clips/<dance>.npz
 
 (a) ``m3imic_train.env.M3imicEnv`` (evaluation config: no noise, no
 randomisation, no pushes; one environment) started at the clip's first
