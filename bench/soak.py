@@ -65,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
         metavar="PRIO",
         help="run as on a robot: policy_node with config/realtime.yaml at SCHED_FIFO PRIO, sim_node "
         "(the robot's own computer, which shares no CPU with a training run) under chrt -f PRIO; "
-        "0 = normal scheduling",
+        "0 = normal scheduling. Those processes then come before everything else on the machine: "
+        "timing-sensitive work beside the soak (the integration tests) is starved",
     )
     ap.add_argument("--beside", default="", help="what runs beside the soak, for the report")
     ap.add_argument("--out", type=Path, default=Path("docs/reliability.md"))

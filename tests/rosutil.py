@@ -310,3 +310,53 @@ class NodeProcess:
 ros_args = _load_bringup_module("ros_args")
 param_literal = ros_args.param_literal  # a value as `-p name:=value` expects it (YAML)
 param_args = ros_args.param_args  # ["-p", "name:=value", ...]
+
+
+#: what a stack run through the G1 bridge needs built
+BRIDGE_STACK_PACKAGES = (
+    "m3imic_msgs",
+    "unitree_hg",
+    "m3imic_sim",
+    "m3imic_bridge",
+    "m3imic_reference",
+    "m3imic_controller",
+    "m3imic_bringup",
+)
+
+
+def assert_tracked_in_real_time(res: dict, max_mpkpe_mm: float) -> None:
+    """The real-time path's checks on a ``StackRun.result()``, direct or through the bridge.
+
+    The policy tracks from the start (within 0.2 s: real time has no first-window hold, so the
+    first ticks after the resume may come before the window and command STANDBY), and every
+    period it commanded after that was TRACKING. On a loaded machine a real-time loop misses
+    periods ("none": no command stamped in it), which lockstep cannot; their share is bounded
+    loosely."""
+    assert res["nonfinite_commands"] == 0
+    assert "TRACKING" in res["policy_states"] and "DAMPING" not in res["policy_states"]
+    first = res["first_tracking_frame"]
+    assert first is not None and first <= 10, (first, res["untracked_frames"][:10])
+    kinds = {kind for f, kind in res["untracked_frames"] if f > first}
+    assert kinds <= {"none"}, res["untracked_frames"][:10]
+    assert res["tracking_fraction"] > 0.25, res["tracking_fraction"]
+    assert res["success"], f"{res['failure_reasons']} at {res['failure_time_s']} s"
+    assert res["mpkpe_mm"] < max_mpkpe_mm, f"E_mpkpe {res['mpkpe_mm']:.1f} mm"
+
+
+def run_teleop(cfg, start_node, context) -> dict:
+    """``TeleopRun`` start, live phase and result for ``cfg`` (a ``TeleopConfig``); asserts it stood
+    and went STANDBY -> TRACKING without DAMPING or a non-finite command."""
+    from m3imic_bringup.teleop import TeleopRun
+
+    run = TeleopRun(cfg, start_node, context)
+    try:
+        run.start(startup_timeout=240.0)
+        ok = run.run_live()
+        res = run.teleop_result(ok)
+    finally:
+        run.close()
+    assert ok and not res["fell"], res["events"]
+    states = res["policy_states"]
+    assert states[states.index("STANDBY") :][:2] == ["STANDBY", "TRACKING"], states
+    assert "DAMPING" not in states and res["nonfinite_commands"] == 0, states
+    return res

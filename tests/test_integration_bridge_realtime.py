@@ -66,13 +66,7 @@ def test_bridge_path_tracks_in_real_time(modality, ros_graph, start_node, tmp_pa
         assert run.run_to_end(timeout=120.0), (
             f"only {len(run.recorder.frames)} of {run.recorder.last_frame} frames"
         )
-        res = run.result()
-        assert res["nonfinite_commands"] == 0
-        assert "TRACKING" in res["policy_states"] and "DAMPING" not in res["policy_states"]
-        first = res["first_tracking_frame"]
-        assert first is not None and first <= 10, (first, res["untracked_frames"][:10])
-        assert res["success"], f"{res['failure_reasons']} at {res['failure_time_s']} s"
-        assert res["mpkpe_mm"] < MAX_MPKPE_MM, f"E_mpkpe {res['mpkpe_mm']:.1f} mm"
+        rosutil.assert_tracked_in_real_time(run.result(), MAX_MPKPE_MM)
 
         # the bridge streams: many LowCmds per 50 Hz command, each sealed, none non-finite
         run.spin_for(1.0)
@@ -113,18 +107,8 @@ def test_teleop_gantry_start_through_the_bridge(ros_graph, start_node, tmp_path)
     """The real-robot start: the robot hangs damped behind the bridge, the operator enables the
     bridge, the policy ramps to STANDBY, the rig streams, enable, TRACKING, the gantry is lowered,
     and the robot stands — every command through LowCmd / LowState."""
-    from m3imic_bringup.teleop import TeleopConfig, TeleopRun
+    from m3imic_bringup.teleop import TeleopConfig
 
     cfg = TeleopConfig(seconds=3.0, live_mode="hold", lead_in=30.0, ramp_duration=1.0, bridge=True)
-    run = TeleopRun(cfg, start_node, ros_graph.context)
-    try:
-        run.start(startup_timeout=240.0)
-        ok = run.run_live()
-        res = run.teleop_result(ok)
-    finally:
-        run.close()
-    assert ok and not res["fell"], res["events"]
+    res = rosutil.run_teleop(cfg, start_node, ros_graph.context)
     assert any("bridge enabled" in e for _, e in res["events"]), res["events"]
-    states = res["policy_states"]
-    assert states[states.index("STANDBY") :][:2] == ["STANDBY", "TRACKING"], states
-    assert "DAMPING" not in states and res["nonfinite_commands"] == 0, states

@@ -22,7 +22,7 @@ rosutil.require_workspace(
 
 from m3imic_bringup.clips import ReferenceClip  # noqa: E402
 from m3imic_bringup.stack import StackConfig, StackRun  # noqa: E402
-from m3imic_bringup.teleop import TeleopConfig, TeleopRun  # noqa: E402
+from m3imic_bringup.teleop import TeleopConfig  # noqa: E402
 
 SECONDS = 2.0
 # real time on a loaded 2-core machine: missed periods hold the last command, so the bound is
@@ -42,19 +42,7 @@ def test_stack_tracks_in_real_time(modality, ros_graph, start_node, tmp_path):
         res = run.result()
     finally:
         run.close()
-    assert res["nonfinite_commands"] == 0
-    assert "TRACKING" in res["policy_states"] and "DAMPING" not in res["policy_states"]
-    # The policy tracks from the start (within 0.2 s: real time has no first-window hold, so the
-    # first ticks after the resume may come before the window and command STANDBY), and every
-    # period it commanded after that was TRACKING. On a loaded machine a real-time loop misses
-    # periods ("none": no command stamped in it), which lockstep cannot; their share is not asserted.
-    first = res["first_tracking_frame"]
-    assert first is not None and first <= 10, (first, res["untracked_frames"][:10])
-    kinds = {kind for f, kind in res["untracked_frames"] if f > first}
-    assert kinds <= {"none"}, res["untracked_frames"][:10]
-    assert res["tracking_fraction"] > 0.25, res["tracking_fraction"]
-    assert res["success"], f"{res['failure_reasons']} at {res['failure_time_s']} s"
-    assert res["mpkpe_mm"] < MAX_MPKPE_MM, f"E_mpkpe {res['mpkpe_mm']:.1f} mm"
+    rosutil.assert_tracked_in_real_time(res, MAX_MPKPE_MM)
 
 
 @pytest.mark.parametrize("live_mode", ["hold", "delay"])
@@ -62,18 +50,7 @@ def test_teleop_starts_on_the_gantry_and_stands_after_release(
     live_mode, ros_graph, start_node, tmp_path
 ):
     cfg = TeleopConfig(seconds=3.0, live_mode=live_mode, lead_in=30.0, ramp_duration=1.0)
-    run = TeleopRun(cfg, start_node, ros_graph.context)
-    try:
-        run.start(startup_timeout=240.0)
-        ok = run.run_live()
-        res = run.teleop_result(ok)
-    finally:
-        run.close()
-    assert ok and not res["fell"], res["events"]
-    states = res["policy_states"]
-    assert states[states.index("STANDBY") :][:2] == ["STANDBY", "TRACKING"], states
-    assert "DAMPING" not in states, states
-    assert res["nonfinite_commands"] == 0
+    res = rosutil.run_teleop(cfg, start_node, ros_graph.context)
     # the operator-to-robot latency shows, and delay mode adds its preview delay to it
     lat, delay = res["reference_latency_mean_s"], res["preview_delay_s"]
     assert lat is not None and 0.0 <= lat < 0.5 + delay, res
