@@ -107,7 +107,7 @@ def training_env_run(
     out.update(
         {
             "failure_time_s": None if ff is None else frames[ff] / 50.0,
-            "tracking_fraction": policy_steps / max(last, 1),
+            "tracking_fraction": policy_steps / max(len(frames), 1),
             "curve_frames": frames,
             "curve_mpkpe_mm": acc.curve_mpkpe_mm,
             "modality": modality,
