@@ -68,6 +68,14 @@ def main(argv: list[str] | None = None) -> int:
         "0 = normal scheduling. Those processes then come before everything else on the machine: "
         "timing-sensitive work beside the soak (the integration tests) is starved",
     )
+    ap.add_argument(
+        "--sim-priority",
+        type=int,
+        default=0,
+        metavar="PRIO",
+        help="sim_node alone under chrt -f PRIO (the robot's own computer), policy_node as "
+        "configured; --realtime-priority sets both",
+    )
     ap.add_argument("--beside", default="", help="what runs beside the soak, for the report")
     ap.add_argument("--out", type=Path, default=Path("docs/reliability.md"))
     ap.add_argument(
@@ -108,7 +116,8 @@ def main(argv: list[str] | None = None) -> int:
         if not sep or not name:
             ap.error(f"--policy-param {item!r}: want NAME:=VALUE")
         policy_params[name] = yaml.safe_load(value)  # 10 -> int, 0.5 -> float, true -> bool
-    sim_prefix: tuple[str, ...] = ()
+    sim_prio = a.sim_priority or a.realtime_priority
+    sim_prefix: tuple[str, ...] = ("chrt", "-f", str(sim_prio)) if sim_prio else ()
     if a.realtime_priority:
         overlay = Path(__file__).resolve().parents[1] / "src/m3imic_controller/config/realtime.yaml"
         policy_params = {
@@ -116,7 +125,6 @@ def main(argv: list[str] | None = None) -> int:
             **policy_params,
             "realtime_priority": a.realtime_priority,
         }
-        sim_prefix = ("chrt", "-f", str(a.realtime_priority))
     nodes = {
         "sim_node": NodeProcess(
             "m3imic_sim",
@@ -284,6 +292,13 @@ def main(argv: list[str] | None = None) -> int:
     tried = {
         k.removeprefix("malformed_"): v for k, v in stats.items() if k.startswith("malformed_")
     }
+    scheduling = (
+        f"SCHED_FIFO {a.realtime_priority}: policy_node (config/realtime.yaml), sim_node (chrt)"
+        if a.realtime_priority
+        else f"sim_node SCHED_FIFO {a.sim_priority} (chrt), everything else normal"
+        if a.sim_priority
+        else "normal (every process)"
+    )
     report = "\n".join(
         [
             "# Reliability: soak of the running stack",
@@ -291,6 +306,7 @@ def main(argv: list[str] | None = None) -> int:
             f"`python bench/soak.py --minutes {a.minutes:g} --flood-rate {a.flood_rate:g}"
             + "".join(f" --policy-param {x}" for x in a.policy_param)
             + (f" --realtime-priority {a.realtime_priority}" if a.realtime_priority else "")
+            + (f" --sim-priority {a.sim_priority}" if a.sim_priority else "")
             + "` (real time, pelvis on the "
             "gantry, one-minute cycles: steady, a flood of malformed input, a `kill -9` and restart of the policy node).",
             "",
@@ -299,7 +315,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| duration | {minutes:.1f} min |",
             f"| machine | {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at the end |",
             f"| beside it | {a.beside or 'nothing named'} |",
-            f"| scheduling | {f'SCHED_FIFO {a.realtime_priority}: policy_node (config/realtime.yaml), sim_node (chrt)' if a.realtime_priority else 'normal (every process)'} |",
+            f"| scheduling | {scheduling} |",
             *(f"| malformed messages tried, {k} | {v} |" for k, v in sorted(tried.items())),
             f"| faults injected: policy node kill -9 + restart | {stats['policy_kills']} |",
             f"| joint commands checked | {stats['commands']} |",
