@@ -14,6 +14,7 @@ minutes, so only same-run ratios mean anything):
 | sim real-time factor | bench_sim.py | Simulator.step, the node's lockstep period, lockstep through ROS end to end | raw mj_step of the same scene |
 | training env-steps/s | bench_train.py | env rollout with the policy; full PPO + autoencoder iteration | raw batched physics (mujoco.rollout) |
 | dataset build time | bench_data.py | m3imic-data build of N registry clips | loading + resampling the same clips |
+| G1 LowCmd / LowState per message | bench_lowlevel.py | the nodes' CDR bytes path | rclpy's message objects |
 
 The scripts print their own tables; this runner keeps their output
 verbatim in the page, below the summary.
@@ -111,7 +112,10 @@ def main() -> int:
         help="artifact for bench_policy (default: the shipped default.safetensors)",
     )
     ap.add_argument(
-        "--skip", nargs="*", default=[], choices=["policy", "sim", "train", "warp", "data"]
+        "--skip",
+        nargs="*",
+        default=[],
+        choices=["policy", "sim", "train", "warp", "data", "lowlevel"],
     )
     a = ap.parse_args()
     py = sys.executable
@@ -284,6 +288,20 @@ def main() -> int:
             )
         else:
             rows.append(f"| dataset build | FAILED (exit {rc}) | | |")
+
+    if "lowlevel" not in a.skip:
+        rc, out, dt = run([py, str(BENCH / "bench_lowlevel.py")], timeout=600)
+        raw.append(("bench_lowlevel.py", out, dt, rc))
+        steps = re.findall(
+            r"^\| ((?:bridge|sim): [^|]+) \| ([\d.]+) \| ([\d.]+) \| \d+x \|$", out, re.M
+        )
+        for step, objects, cdr in steps:
+            rows.append(
+                f"| G1 low-level message, {step.strip()}: rclpy objects (baseline) / CDR bytes "
+                f"| {objects} / {cdr} us | {float(cdr) / float(objects):.3f} | |"
+            )
+        if not steps:
+            rows.append(f"| G1 low-level messages | FAILED (exit {rc}) | | |")
 
     load1 = os.getloadavg()
     md = [
