@@ -22,17 +22,7 @@ import numpy as np
 import pytest
 import rosutil
 
-rosutil.require_workspace(
-    (
-        "m3imic_msgs",
-        "unitree_hg",
-        "m3imic_sim",
-        "m3imic_bridge",
-        "m3imic_reference",
-        "m3imic_controller",
-        "m3imic_bringup",
-    )
-)
+rosutil.require_workspace(rosutil.BRIDGE_STACK_PACKAGES)
 
 from m3imic_bringup.clips import ReferenceClip  # noqa: E402
 from m3imic_bringup.stack import StackConfig, StackRun  # noqa: E402

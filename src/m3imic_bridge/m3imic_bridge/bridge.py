@@ -74,6 +74,8 @@ class Bridge:
         self.damping = pd.JointCommand.damping(robot.DAMPING_KD * self.cfg.damping_kd_scale)
         self.mode = Mode.WAIT_STATE
         self.command: pd.JointCommand | None = None
+        # (command, mode_machine, sealed record): what output() resends until either changes
+        self._sealed: tuple[pd.JointCommand, int, np.ndarray] | None = None
         self._cmd_time = -np.inf
         self._state_time = -np.inf
         self.reading: Reading | None = None
@@ -224,9 +226,14 @@ class Bridge:
         if mode in (Mode.WAIT_STATE, Mode.DISABLED):
             return None
         cmd = self.command if mode is Mode.ACTIVE else self.damping
-        pd.validate_command(cmd)  # the last word: never a non-finite or out-of-limit target
         self.sent += 1
-        return ll.command_record(cmd, self.map, self.reading.mode_machine)
+        mm = self.reading.mode_machine
+        if self._sealed is None or self._sealed[0] is not cmd or self._sealed[1] != mm:
+            # a new command (50 Hz) is checked and sealed once, then resent as it is (500 Hz);
+            # commands are never changed in place (on_command makes a new one)
+            pd.validate_command(cmd)  # the last word: never a non-finite or out-of-limit target
+            self._sealed = (cmd, mm, ll.command_record(cmd, self.map, mm))
+        return self._sealed[2]
 
     # ------------------------------------------------------------------ events
     def _to(self, mode: Mode, why: str) -> None:

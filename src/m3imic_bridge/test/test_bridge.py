@@ -218,3 +218,21 @@ def test_config_is_checked():
         BridgeConfig(command_rate=5.0, command_timeout=0.1).validate()
     with pytest.raises(ConfigError, match="max_temperature"):
         BridgeConfig(max_temperature=-1.0).validate()
+
+
+def test_a_resent_command_is_sealed_once_and_every_change_reseals():
+    """At 500 Hz over a 50 Hz policy each command goes out ~10 times: it is checked and sealed once.
+    A new command, the watchdog's damping or a new mode_machine each give a new sealed record."""
+    b = enabled()
+    b.on_command(command(), 0.0)
+    first = b.output(0.002)
+    assert b.output(0.004) is first  # the same record, not sealed again
+    b.on_command(command(kp=(robot.KP * 0.5).tolist()), 0.006)
+    second = b.output(0.008)
+    assert second is not first and np.allclose(second["motor_cmd"]["kp"][:29], robot.KP * 0.5)
+    assert ll.crc_ok(second)
+    b.on_state(state(mode_machine=6), 0.009)
+    third = b.output(0.01)
+    assert int(third["mode_machine"]) == 6 and ll.crc_ok(third)
+    damped = b.output(0.2)  # no command for > command_timeout
+    assert b.mode is Mode.DAMPING and (damped["motor_cmd"]["kp"] == 0).all()

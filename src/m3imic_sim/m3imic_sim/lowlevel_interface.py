@@ -35,15 +35,22 @@ class LowLevelInterface:
         self.pub = node.create_publisher(LowState, "/lowstate", QOS_LOWSTATE)
         node.create_subscription(LowCmd, "/lowcmd", self._on_lowcmd, command_qos, raw=True)
         self._rec = np.zeros((), dtype=ll.LOWSTATE_DTYPE)
+        self._last: tuple[bytes, object] | None = None  # (bytes, command) of the last valid LowCmd
 
     def _on_lowcmd(self, data: bytes) -> None:
         n, sim = self.node, self.node.sim
         sim.commands_received += 1
+        if self._last is not None and data == self._last[0]:
+            # a bridge resends each command ~10 times (500 Hz over a 50 Hz policy): the same bytes
+            # are the same, already checked command
+            n.accept_command(self._last[1])
+            return
         try:
             cmd = command_from_lowcmd(ll.LOWCMD_CDR.decode(data))
         except (CommandError, ValueError) as e:
             n.reject_command(str(e))
             return
+        self._last = (bytes(data), cmd)
         n.accept_command(cmd)
 
     def publish(self) -> bytes:

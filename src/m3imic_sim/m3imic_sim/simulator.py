@@ -174,8 +174,10 @@ class Simulator:
 
     # ---------------------------------------------------------------- command
     def set_command(self, cmd: pd.JointCommand) -> None:
-        """Apply a command from now on (validated again: the sim never runs a bad one)."""
-        pd.validate_command(cmd)
+        """Apply a command from now on (validated again: the sim never runs a bad one; a command
+        resent as the same object, as the low-level path does ten times a period, was checked)."""
+        if cmd is not self.command:
+            pd.validate_command(cmd)
         self.command = cmd
         self._last_cmd_time = self.sim_time
         pd.set_joint_command(self.model, self.data, self.idx.actuator_ids, cmd)
