@@ -26,10 +26,11 @@ import rosutil
 
 rosutil.require_workspace(rosutil.BRIDGE_STACK_PACKAGES)
 
-# Opt-in: on one 2-core development machine these passed 7 of 7 runs, then failed 6 of 6 in the same
-# environment later (the policy's commands reach the bridge with 0.1-0.2 s gaps and the robot falls
-# within about 1 s), while the direct real-time path and the lockstep bridge path kept passing. Until
-# that is understood they do not gate the suite; M3IMIC_REALTIME_BRIDGE_TESTS=1 runs them.
+# Opt-in: on one 2-core development machine these passed 7 of 7 runs, then, later the same day,
+# failed every run, the machine idle or not: the robot falls 0.7-0.9 s into the walk (the bridge
+# sees 0.1-0.2 s gaps in /joint_command; the lockstep bridge path and the direct real-time path
+# kept passing). Until the cause is found they do not gate the suite;
+# M3IMIC_REALTIME_BRIDGE_TESTS=1 runs them.
 pytestmark = pytest.mark.skipif(
     os.environ.get("M3IMIC_REALTIME_BRIDGE_TESTS") != "1",
     reason="real-time bridge path: opt-in (M3IMIC_REALTIME_BRIDGE_TESTS=1), see the module",
