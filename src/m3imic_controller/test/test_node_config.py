@@ -72,4 +72,4 @@ def test_controller_config_carries_every_controller_value():
         else:
             assert getattr(c, f.name) == getattr(cfg, f.name) != specs()[f.name][0]
             checked += 1
-    assert checked == 17
+    assert checked == 18
