@@ -27,7 +27,7 @@ import rosutil
 rosutil.require_workspace(rosutil.BRIDGE_STACK_PACKAGES)
 
 # Opt-in: on one 2-core development machine these passed 7 of 7 runs, then, later the same day,
-# failed every run, the machine idle or not: the robot falls 0.7-0.9 s into the walk (the bridge
+# failed every run, the machine idle or not: the robot falls 0.9-2.5 s into the walk (the bridge
 # sees 0.1-0.2 s gaps in /joint_command; the lockstep bridge path and the direct real-time path
 # kept passing). Until the cause is found they do not gate the suite;
 # M3IMIC_REALTIME_BRIDGE_TESTS=1 runs them.
