@@ -122,14 +122,14 @@ class RosGraph:
 
     def __init__(self, domain_id: int) -> None:
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        from m3imic_ros.node_main import make_executor
 
         self.domain_id = domain_id
         os.environ.update(isolated_env(domain_id))
         os.environ.pop("ROS_LOCALHOST_ONLY", None)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(context=self.context)
         self.nodes = []
 
     def node(self, name: str, **kwargs):

@@ -12,12 +12,13 @@ low-level examples) resends the newest command sealed with its CRC, turns LowSta
   non-finite value.
 
 The test's own LowCmd reader takes the bytes (``raw=True``) as the sim does: 500 rclpy message
-objects a second would cost it a sixth of a core.
+objects a second would cost it a sixth of a core. Every process spins on rclpy's EventsExecutor
+(``m3imic_ros.node_main.make_executor``): under the Python executor six processes on two cores
+missed periods here and the robot fell 0.9-2.5 s into the walk.
 """
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -26,15 +27,6 @@ import rosutil
 
 rosutil.require_workspace(rosutil.BRIDGE_STACK_PACKAGES)
 
-# Opt-in: on one 2-core development machine these passed 7 of 7 runs, then, later the same day,
-# failed every run, the machine idle or not: the robot falls 0.9-2.5 s into the walk (the bridge
-# sees 0.1-0.2 s gaps in /joint_command; the lockstep bridge path and the direct real-time path
-# kept passing). Until the cause is found they do not gate the suite;
-# M3IMIC_REALTIME_BRIDGE_TESTS=1 runs them.
-pytestmark = pytest.mark.skipif(
-    os.environ.get("M3IMIC_REALTIME_BRIDGE_TESTS") != "1",
-    reason="real-time bridge path: opt-in (M3IMIC_REALTIME_BRIDGE_TESTS=1), see the module",
-)
 
 from m3imic_bringup.clips import ReferenceClip  # noqa: E402
 from m3imic_bringup.stack import StackConfig, StackRun  # noqa: E402

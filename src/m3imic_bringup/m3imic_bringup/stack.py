@@ -236,7 +236,7 @@ class StackRun:
         clip: ReferenceClip | None = None,
         log: Callable[[str], None] = print,
     ) -> None:
-        from rclpy.executors import SingleThreadedExecutor
+        from m3imic_ros.node_main import make_executor
 
         self.cfg = cfg
         self.launch = launch
@@ -244,7 +244,7 @@ class StackRun:
         self.clip = clip or ReferenceClip.load(cfg.clip)
         self.recorder = TrackingRecorder(self.clip, cfg.seconds)
         self.monitor = Monitor(context, self.recorder, cfg.modality)
-        self.executor = SingleThreadedExecutor(context=context)
+        self.executor = make_executor(context=context)  # the monitor takes every state the nodes do
         self.executor.add_node(self.monitor.node)
         self.specs = node_parameters(cfg, self.clip)
         self.procs: dict[str, object] = {}

@@ -38,6 +38,6 @@ policy_node:
     prewarm_lead: 0.0                # s: state messages this long before a tick run its network / fall check /
                                      #    proprioception ahead (warm caches, less in the tick); 0 = off
     reference_guard: 0.0             # s: a reference arriving less than this before a tick is handled after it; 0 = off
-    executor: single_threaded        # or events: rclpy.experimental.EventsExecutor (C++ loop; ~60 % less executor CPU)
+    executor: events                 # rclpy.experimental.EventsExecutor (C++ loop; ~60 % less executor CPU) or single_threaded
     trace_observations: true
     timing_log: ""

@@ -8,7 +8,6 @@
 policy_node:
   ros__parameters:
     realtime_priority: 50        # SCHED_FIFO for the executor thread; middleware threads one below
-    executor: events             # rclpy's C++ EventsExecutor: half the executor CPU for the state stream
     prewarm_lead: 0.006          # s: the first robot state 1-6 ms before a tick runs its network early (warm
                                  #    caches), later ones its fall check and proprioception; at least the state
                                  #    period + 1 ms (here 200 Hz: 5 + 1 ms; a G1's 500 Hz low state: 0.003)

@@ -16,8 +16,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -36,7 +34,7 @@ from m3imic_core import artifact, robot
 from m3imic_msgs.msg import JointCommand, PolicyStatus
 from m3imic_msgs.srv import SetModality
 from m3imic_ros import convert
-from m3imic_ros.node_main import run_node
+from m3imic_ros.node_main import make_executor, run_node
 from m3imic_ros.references import MESSAGE_TYPES as REFERENCE_TYPES
 
 
@@ -268,9 +266,7 @@ def main(args: list[str] | None = None) -> int:
         refused=(artifact.ArtifactError, ValueError, ParameterException),
         args=args,
         spin=_spin,
-        executor=lambda n: (
-            EventsExecutor() if n.cfg.executor == "events" else SingleThreadedExecutor()
-        ),
+        executor=lambda n: make_executor(n.cfg.executor),
     )
 
 

@@ -19,7 +19,7 @@ from m3imic_controller.policy_runner import BACKENDS
 from m3imic_controller.safety import SafetyLimits
 from m3imic_core import layout
 
-EXECUTORS = ("single_threaded", "events")  #: values of the executor parameter
+EXECUTORS = ("events", "single_threaded")  #: values of the executor parameter
 
 
 @dataclass(frozen=True)
@@ -185,10 +185,10 @@ class NodeConfig:
         0.02,
     )
     executor: str = _p(
-        "single_threaded",
-        "the executor that runs the node: 'single_threaded' (rclpy's, in Python) or 'events' "
-        "(rclpy.experimental.EventsExecutor: its wait and dispatch loop in C++, for the 400 state "
-        "messages a second that arrive between ticks)",
+        "events",
+        "the executor that runs the node: 'events' (rclpy.experimental.EventsExecutor: its wait "
+        "and dispatch loop in C++, for the 400 state messages a second that arrive between ticks; "
+        "every node's default) or 'single_threaded' (rclpy's, in Python)",
         choices=EXECUTORS,
     )
     trace_observations: bool = _p(

@@ -23,7 +23,7 @@ def test_defaults_are_valid_and_every_field_has_a_spec():
     "values, words",
     [
         ({"modalty": "human"}, "not a policy_node parameter: modalty"),
-        ({"executor": "multi"}, "parameter executor='multi': one of single_threaded, events"),
+        ({"executor": "multi"}, "parameter executor='multi': one of events, single_threaded"),
         ({"inference_backend": "tvm"}, "parameter inference_backend='tvm': one of numpy"),
         ({"modality": "face"}, "parameter modality='face': one of robot, human, ee"),
         ({"ramp_duration": 61.0}, "parameter ramp_duration=61.0: outside 0..60"),

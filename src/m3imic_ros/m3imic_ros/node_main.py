@@ -8,6 +8,12 @@ after which the node's ``close()`` runs (a video or a bag is finished), the
 node is destroyed and rclpy shut down, exit status 0. The signal handlers are
 this module's, not rclpy's: rclpy's would shut the context down under a
 running ``spin_once`` and the node could not close.
+
+Every node spins on rclpy's ``EventsExecutor`` (its wait and dispatch loop in
+C++) unless it asks for another: rclpy's Python ``SingleThreadedExecutor``
+costs about twice the CPU per callback, and with six nodes on two cores
+taking 200 Hz state and ``/clock`` streams that was what made the real-time
+bridge path miss control periods (``docs/reliability.md``).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from collections.abc import Callable, Sequence
 
 import rclpy
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -35,6 +42,15 @@ SpinLoop = Callable[[Node, Executor, Callable[[], bool]], None]
 
 class ConfigRefused(ValueError):
     """The node was given parameters it does not declare."""
+
+
+def make_executor(kind: str = "events", context=None) -> Executor:
+    """``events``: rclpy's C++ ``EventsExecutor`` (the default); ``single_threaded``: rclpy's Python one."""
+    if kind == "events":
+        return EventsExecutor(context=context)
+    if kind == "single_threaded":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"executor {kind!r}: choose events or single_threaded")
 
 
 def spin_until_stopped(node: Node, executor: Executor, running: Callable[[], bool]) -> None:
@@ -60,7 +76,7 @@ def run_node(
     ``spin`` replaces the default loop (a node with its own clock loop).
     ``drain_s``: after the stop request, keep taking callbacks this long
     (what already arrived still gets written). ``executor(node)`` makes the
-    executor (default: a ``SingleThreadedExecutor``). The node's ``close()``,
+    executor (default: ``make_executor()``, the ``EventsExecutor``). The node's ``close()``,
     if it has one, runs before it is destroyed.
     """
     stop = threading.Event()
@@ -80,7 +96,7 @@ def run_node(
         except (ConfigRefused, *refused) as e:
             rclpy.logging.get_logger(name).fatal(f"refusing to start: {e}")
             return EXIT_REFUSED
-        ex = SingleThreadedExecutor() if executor is None else executor(node)
+        ex = make_executor() if executor is None else executor(node)
         ex.add_node(node)
 
         def running() -> bool:
