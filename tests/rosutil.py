@@ -122,6 +122,7 @@ class RosGraph:
 
     def __init__(self, domain_id: int) -> None:
         import rclpy
+
         from m3imic_ros.node_main import make_executor
 
         self.domain_id = domain_id
