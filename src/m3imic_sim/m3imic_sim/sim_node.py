@@ -374,6 +374,10 @@ class SimNode(Node):
     def _run_realtime(self, ex: Executor, alive: Callable[[], bool]) -> None:
         c, sim = self.cfg, self.sim
         period = c.steps_per_state * c.physics_dt / c.realtime_speed  # wall seconds per cycle
+        # Behind by more than a control period (the process did not get the CPU): slip, do not burst.
+        # A burst would advance the robot through periods in which the policy cannot answer, so a
+        # stall of the sim alone would look to the command watchdog like a stall of the policy.
+        max_lag = 1.0 / (c.control_rate * c.realtime_speed)
         deadline = time.monotonic()
         repeat_at = deadline
         while alive():
@@ -394,7 +398,7 @@ class SimNode(Node):
             self._reset_pending_publish = False
             deadline += period
             now = time.monotonic()
-            if now > deadline + 0.25:  # far behind (slow machine): do not burst to catch up
+            if now > deadline + max_lag:
                 self._late_cycles += 1
                 deadline = now
             ex.spin_once(timeout_sec=0.0)
