@@ -6,22 +6,15 @@ description from the field metadata) and refuses a bad value at start with a mes
 
 from __future__ import annotations
 
-import math
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import dataclass
 
-from m3imic_core import robot
+from m3imic_core import parameters, robot
 from m3imic_core.g1_lowlevel import VARIANTS
+from m3imic_core.parameters import param as _p
 
 
 class ConfigError(ValueError):
     """One or more parameters are out of range; the message lists each."""
-
-
-def _p(default, description: str, lo=None, hi=None, choices=None):
-    return field(
-        default=default,
-        metadata={"description": description, "range": (lo, hi), "choices": choices},
-    )
 
 
 @dataclass
@@ -62,19 +55,7 @@ class BridgeConfig:
     imu_frame: str = _p(robot.IMU_SITE, "frame_id of /imu")
 
     def validate(self) -> BridgeConfig:
-        errs = []
-        for f in fields(self):
-            v = getattr(self, f.name)
-            lo, hi = f.metadata["range"]
-            choices = f.metadata["choices"]
-            if isinstance(v, float) and not math.isfinite(v):
-                errs.append(f"{f.name}={v!r} is not a finite number")
-            elif lo is not None and not lo <= v <= hi:
-                errs.append(
-                    f"{f.name}={v!r} is outside [{lo:g}, {hi:g}] ({f.metadata['description']})"
-                )
-            if choices is not None and v not in choices:
-                errs.append(f"{f.name}={v!r} is not one of {list(choices)}")
+        errs = parameters.value_errors(self)
         if 0.0 < self.command_rate and self.command_timeout <= 1.0 / self.command_rate:
             errs.append(
                 f"command_timeout={self.command_timeout:g} s must be longer than one LowCmd period "
@@ -87,10 +68,4 @@ class BridgeConfig:
 
 def parameter_table() -> list[tuple[str, object, str, tuple, tuple | None]]:
     """(name, default, description, (lo, hi), choices) of every parameter, in order."""
-    out = []
-    for f in fields(BridgeConfig):
-        default = f.default if f.default is not MISSING else f.default_factory()
-        out.append(
-            (f.name, default, f.metadata["description"], f.metadata["range"], f.metadata["choices"])
-        )
-    return out
+    return parameters.parameter_table(BridgeConfig)

@@ -11,30 +11,17 @@ that ``ros2 param set`` is refused rather than accepted and ignored.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 
 from m3imic_controller import reference_inputs as ri
 from m3imic_controller.controller import ControllerConfig
 from m3imic_controller.policy_runner import BACKENDS
 from m3imic_controller.safety import SafetyLimits
-from m3imic_core import layout
+from m3imic_core import layout, parameters
+from m3imic_core.parameters import Spec
+from m3imic_core.parameters import param as _p
 
 EXECUTORS = ("events", "single_threaded")  #: values of the executor parameter
-
-
-@dataclass(frozen=True)
-class Spec:
-    """What the parameter table says about one parameter besides its default."""
-
-    description: str
-    range: tuple[float, float] | None = None  # inclusive; enforced by rclpy and by NodeConfig
-    read_only: bool = True
-    choices: tuple[str, ...] | None = None
-
-
-def _p(default, description: str, lo=None, hi=None, read_only=True, choices=None):
-    rng = None if lo is None else (lo, hi)
-    return field(default=default, metadata={"spec": Spec(description, rng, read_only, choices)})
 
 
 @dataclass(frozen=True)
@@ -198,18 +185,15 @@ class NodeConfig:
 
     def __post_init__(self) -> None:
         for f in fields(self):
-            value, spec = getattr(self, f.name), f.metadata["spec"]
+            value = getattr(self, f.name)
             if type(value) is not type(f.default):
                 raise ValueError(
                     f"parameter {f.name}={value!r}: a {type(f.default).__name__}, "
                     f"not a {type(value).__name__}"
                 )
-            if spec.choices is not None and value not in spec.choices:
-                raise ValueError(f"parameter {f.name}={value!r}: one of {', '.join(spec.choices)}")
-            if spec.range is not None and not spec.range[0] <= value <= spec.range[1]:
-                raise ValueError(
-                    f"parameter {f.name}={value!r}: outside {spec.range[0]:g}..{spec.range[1]:g}"
-                )
+        errs = parameters.value_errors(self)
+        if errs:
+            raise ValueError("invalid policy_node parameters:\n  " + "\n  ".join(errs))
 
     @classmethod
     def from_values(cls, values: Mapping[str, object]) -> NodeConfig:
@@ -250,4 +234,4 @@ class NodeConfig:
 
 def specs() -> dict[str, tuple[object, Spec]]:
     """name -> (default, spec) of every parameter, in declaration order."""
-    return {f.name: (f.default, f.metadata["spec"]) for f in fields(NodeConfig)}
+    return parameters.specs(NodeConfig)

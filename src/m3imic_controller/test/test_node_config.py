@@ -23,11 +23,11 @@ def test_defaults_are_valid_and_every_field_has_a_spec():
     "values, words",
     [
         ({"modalty": "human"}, "not a policy_node parameter: modalty"),
-        ({"executor": "multi"}, "parameter executor='multi': one of events, single_threaded"),
-        ({"inference_backend": "tvm"}, "parameter inference_backend='tvm': one of numpy"),
-        ({"modality": "face"}, "parameter modality='face': one of robot, human, ee"),
-        ({"ramp_duration": 61.0}, "parameter ramp_duration=61.0: outside 0..60"),
-        ({"realtime_priority": 100}, "parameter realtime_priority=100: outside 0..99"),
+        ({"executor": "multi"}, "executor='multi' is not one of ['events', 'single_threaded']"),
+        ({"inference_backend": "tvm"}, "inference_backend='tvm' is not one of ['numpy'"),
+        ({"modality": "face"}, "modality='face' is not one of ['robot', 'human', 'ee']"),
+        ({"ramp_duration": 61.0}, "ramp_duration=61.0 is outside [0, 60]"),
+        ({"realtime_priority": 100}, "realtime_priority=100 is outside [0, 99]"),
         ({"stats_window": 10.5}, "parameter stats_window=10.5: a int, not a float"),
     ],
 )

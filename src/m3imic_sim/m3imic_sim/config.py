@@ -12,9 +12,10 @@ a launch file never turns into a robot that silently does something else.
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, dataclass, field, fields
+from dataclasses import dataclass
 
-from m3imic_core import robot
+from m3imic_core import parameters, robot
+from m3imic_core.parameters import param as _p
 
 CLOCK_MODES = ("realtime", "lockstep")
 INTERFACES = ("joint", "lowlevel")
@@ -22,14 +23,6 @@ INTERFACES = ("joint", "lowlevel")
 
 class ConfigError(ValueError):
     """One or more parameters are out of range; the message lists each."""
-
-
-def _p(default, description: str, lo=None, hi=None, choices=None):
-    """A field with the metadata the node turns into a ParameterDescriptor."""
-    meta = {"description": description, "range": (lo, hi), "choices": choices}
-    if isinstance(default, list):
-        return field(default_factory=lambda: list(default), metadata=meta)
-    return field(default=default, metadata=meta)
 
 
 @dataclass
@@ -148,22 +141,7 @@ class SimConfig:
 
     def validate(self) -> SimConfig:
         """Raise :class:`ConfigError` listing every bad parameter; return self."""
-        errs = []
-        for f in fields(self):
-            v = getattr(self, f.name)
-            lo, hi = f.metadata["range"]
-            choices = f.metadata["choices"]
-            vals = v if isinstance(v, list) else [v]
-            if isinstance(v, float) or isinstance(v, list):
-                if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in vals):
-                    errs.append(f"{f.name}={v!r} is not a finite number")
-                    continue
-            if lo is not None and any(x < lo or x > hi for x in vals):
-                errs.append(
-                    f"{f.name}={v!r} is outside [{lo:g}, {hi:g}] ({f.metadata['description']})"
-                )
-            if choices is not None and v not in choices:
-                errs.append(f"{f.name}={v!r} is not one of {list(choices)}")
+        errs = parameters.value_errors(self)
         for name in ("dr_friction_scale", "dr_mass_scale"):
             v = getattr(self, name)
             if len(v) != 2 or v[0] > v[1]:
@@ -196,10 +174,4 @@ class SimConfig:
 
 def parameter_table() -> list[tuple[str, object, str, tuple, tuple | None]]:
     """(name, default, description, (lo, hi), choices) of every parameter, in order."""
-    out = []
-    for f in fields(SimConfig):
-        default = f.default if f.default is not MISSING else f.default_factory()
-        out.append(
-            (f.name, default, f.metadata["description"], f.metadata["range"], f.metadata["choices"])
-        )
-    return out
+    return parameters.parameter_table(SimConfig)
