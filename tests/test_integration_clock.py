@@ -127,6 +127,9 @@ def test_stalled_clock_and_jumps_forward_and_back(ros_graph, start_node):
     n1 = len(sim.commands)
     ros_graph.spin_for(2.0)
     assert len(sim.commands) == n1, "commands while the clock stood still"
+    # a quiet point (no tick for 2 s, the 10 Hz wall-clock status current) to count ticks from: the
+    # first ticks may go out before the command writer has matched this reader, and are not resent
+    ticks_stalled = sim.status[-1].ticks
     assert policy.alive()
     sim.step(50)
     assert sim.state() == "TRACKING", sim.status[-1].message
@@ -158,10 +161,10 @@ def test_stalled_clock_and_jumps_forward_and_back(ros_graph, start_node):
     assert "Traceback" not in policy.log_text()
     ros_graph.spin_for(1.5)  # the newest status (10 Hz, wall clock)
     st = sim.status[-1]
-    # counters that add up: one command a tick, no robot state refused, the forward leap the only
+    # counters that add up: one command a tick since the stall, no robot state refused, the forward leap the only
     # late tick; a reference stamped on the other side of a jump may arrive after it and is dropped
     # as from the future (counted, named in the message) — a handful at most
-    assert st.ticks == len(sim.commands), (st.ticks, len(sim.commands))
+    assert st.ticks - ticks_stalled == len(sim.commands) - n1, (st.ticks, ticks_stalled, n1)
     assert st.invalid_inputs == 0, st.message
     assert st.dropped_references <= 5, st.message
     assert st.missed_ticks <= 2, st.missed_ticks
