@@ -103,6 +103,7 @@ def policy_status():
         state="TRACKING",
         modality="human",
         reference_age=0.013,
+        state_age=0.004,
         tick_period_mean=0.02,
         tick_period_max=0.027,
         compute_time_mean=0.0011,

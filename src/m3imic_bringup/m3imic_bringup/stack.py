@@ -409,7 +409,8 @@ class StackRun:
         self.wall_tracking = time.monotonic()
 
     def policy_has_reference(self) -> bool:
-        """The start gate: the policy node, on the paused sim's clock, holds the window for that instant.
+        """The start gate: the policy node, on the paused sim's clock, holds the window for that instant
+        and has the robot's state.
 
         Read off ``/policy/status`` (docs/interfaces.md, "Start gate"): its stamp is the policy's
         clock, ``reference_age`` the age of its newest reference of the active modality (-1: none).
@@ -426,7 +427,11 @@ class StackRun:
         if st is None or m.clock is None or m.references == 0:
             return False
         on_clock = abs(convert.stamp_seconds(st) - m.clock) < 1e-6
-        return on_clock and 0.0 <= st.reference_age < 0.5 * robot.CONTROL_DT
+        # the robot's state too: the policy's state subscription can match its publisher later than
+        # the reference one (the bridge's /joint_states start with the bridge); resumed then, the
+        # robot stood damped for the first half second and fell
+        half = 0.5 * robot.CONTROL_DT
+        return on_clock and 0.0 <= st.reference_age < half and 0.0 <= st.state_age < half
 
     def wait_for_policy_reference(self, timeout: float) -> None:
         """Spin (sim paused) until :meth:`policy_has_reference`; raise naming what did not arrive."""
@@ -440,7 +445,8 @@ class StackRun:
             "no /policy/status"
             if st is None
             else f"/policy/status at t = {convert.stamp_seconds(st):.3f} s, state "
-            f"{st.state}, reference_age {st.reference_age:.3f} s (-1: none), {st.dropped_references} "
+            f"{st.state}, reference_age {st.reference_age:.3f} s, state_age {st.state_age:.3f} s "
+            f"(-1: none), {st.dropped_references} "
             f"references dropped ({st.message})"
         )
         raise RuntimeError(

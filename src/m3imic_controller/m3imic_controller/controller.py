@@ -406,6 +406,11 @@ class PolicyController:
         )
         return oldest <= self.cfg.state_timeout and newest >= -self.cfg.state_timeout
 
+    def state_age(self, now: float) -> float:
+        """now - the older stamp of the newest joints and IMU; -1 before both have arrived."""
+        st = self.robot_state()
+        return -1.0 if st is None else float(now - min(st.joints_time, st.imu_time))
+
     def reference_age(self, now: float) -> float:
         ref = self._ref(self.modality)
         return float("inf") if ref is None else ref.age(now)

@@ -22,6 +22,7 @@ class StatusReport:
     state: str
     modality: str
     reference_age: float  # s; -1 before any reference of the active modality
+    state_age: float  # s; -1 before both joint state and IMU have arrived
     reference_latency: float  # s; -1 likewise
     tick_period_mean: float
     tick_period_max: float
@@ -60,6 +61,7 @@ def status_report(sched: TickScheduler, now: float) -> StatusReport:
         state=ctl.sm.state.value,
         modality=ctl.modality,
         reference_age=float(age) if math.isfinite(age) else -1.0,
+        state_age=ctl.state_age(now),
         reference_latency=float(lat) if math.isfinite(lat) else -1.0,
         **sched.stats.summary(),
         ticks=sched.stats.ticks,

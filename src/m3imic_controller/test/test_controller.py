@@ -660,3 +660,15 @@ def test_status_says_which_reference_is_missing_and_the_end_to_end_latency(runne
         msg = ref_msg("ee", loop.t)
         msg.source_latency = bad
         assert "source_latency" in ctl.on_reference("ee", msg, loop.t)
+
+
+def test_state_age_is_the_older_of_the_newest_joints_and_imu(runner):
+    """The start gate waits on it: -1 until both streams have arrived, then now - the older stamp."""
+    ctl = make(runner)
+    assert ctl.state_age(1.0) == -1.0
+    ctl.on_joint_state(NAMES, robot.DEFAULT_JOINT_POS, np.zeros(29), 1.0)
+    assert ctl.state_age(1.0) == -1.0  # joints without an IMU are no robot state
+    ctl.on_imu((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), 0.99)
+    assert ctl.state_age(1.02) == pytest.approx(0.03)
+    ctl.on_imu((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), 1.01)
+    assert ctl.state_age(1.02) == pytest.approx(0.02)  # the joints are now the older

@@ -13,6 +13,10 @@ string modality
 # Age of the reference in use: now - header.stamp of the latest reference [s].
 float64 reference_age
 
+# Age of the robot state in use: now - the older stamp of the newest
+# /joint_states and /imu [s]; -1 before both have arrived.
+float64 state_age
+
 # End-to-end latency of the reference in use: reference_age plus the
 # source's source_latency (a live rig's input age and preview delay) [s].
 float64 reference_latency
