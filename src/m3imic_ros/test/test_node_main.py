@@ -68,3 +68,21 @@ def test_a_stop_signal_closes_the_node_and_exits_0(tmp_path, ros_domain, sig):
     assert proc.returncode == 0, out
     assert time.monotonic() - t0 < 5.0
     assert (tmp_path / "closed").read_text() == "closed"
+
+
+def test_make_executor_defaults_to_the_events_executor_and_names_a_bad_kind(ros_domain):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from m3imic_ros.node_main import make_executor
+
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=ros_domain)
+    try:
+        events = make_executor(context=ctx)
+        assert type(events).__name__ == "EventsExecutor"
+        assert isinstance(make_executor("single_threaded", context=ctx), SingleThreadedExecutor)
+        with pytest.raises(ValueError, match="executor 'multi'"):
+            make_executor("multi", context=ctx)
+    finally:
+        rclpy.shutdown(context=ctx)
