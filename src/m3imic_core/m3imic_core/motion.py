@@ -233,10 +233,23 @@ def load_csv(path: str | os.PathLike, fps: float = 60.0) -> MotionClip:
     return clip
 
 
-def _npz_field(d, path: Path, name: str) -> np.ndarray:
+def _npz_field(d, path: Path, name: str, numeric: bool = True) -> np.ndarray:
+    """Field ``name`` of an open npz; ``numeric``: as float64, refused unless it holds numbers."""
     if name not in d.files:
         raise MotionFormatError(f"{path}: missing field {name!r} (has {sorted(d.files)})")
-    return np.asarray(d[name])
+    a = np.asarray(d[name])
+    if not numeric:
+        return a
+    if a.dtype.kind not in "biuf":
+        raise MotionFormatError(f"{path}: field {name!r} must hold numbers, holds {a.dtype}")
+    return a.astype(np.float64)
+
+
+def _npz_fps(d, path: Path) -> float:
+    fps = _npz_field(d, path, "fps").reshape(-1)
+    if fps.size != 1:
+        raise MotionFormatError(f"{path}: field 'fps' must hold one number, has {fps.size}")
+    return float(fps[0])
 
 
 def open_npz(path: str | os.PathLike, error: type[Exception]):
@@ -266,28 +279,26 @@ def load_npz(path: str | os.PathLike) -> MotionClip:
             tag = str(d["format"])
             if tag != FORMAT_TAG:
                 raise MotionFormatError(f"{path}: unknown format {tag!r}, expected {FORMAT_TAG!r}")
-            names = [str(n) for n in _npz_field(d, path, "joint_names")]
+            names = [str(n) for n in _npz_field(d, path, "joint_names", numeric=False)]
             if names != list(robot.JOINT_NAMES):
                 raise MotionFormatError(
                     f"{path}: joint_names differ from the G1 SDK order: {names}"
                 )
             clip = MotionClip(
-                fps=float(_npz_field(d, path, "fps")),
-                root_pos=_npz_field(d, path, "root_pos").astype(np.float64),
-                root_quat=_npz_field(d, path, "root_quat").astype(np.float64),
-                joint_pos=_npz_field(d, path, "joint_pos").astype(np.float64),
+                fps=_npz_fps(d, path),
+                root_pos=_npz_field(d, path, "root_pos"),
+                root_quat=_npz_field(d, path, "root_quat"),
+                joint_pos=_npz_field(d, path, "joint_pos"),
                 name=str(d["name"]) if "name" in d.files else path.stem,
                 source=str(d["source"]) if "source" in d.files else str(path),
-                body_pos=d["body_pos"].astype(np.float64) if "body_pos" in d.files else None,
-                body_quat=d["body_quat"].astype(np.float64) if "body_quat" in d.files else None,
+                body_pos=_npz_field(d, path, "body_pos") if "body_pos" in d.files else None,
+                body_quat=_npz_field(d, path, "body_quat") if "body_quat" in d.files else None,
             )
         else:
-            fps = _npz_field(d, path, "fps").reshape(-1)
-            if fps.size != 1:
-                raise MotionFormatError(f"{path}: field 'fps' must hold one number, has {fps.size}")
-            jp = _npz_field(d, path, "joint_pos").astype(np.float64)
-            bp = _npz_field(d, path, "body_pos_w").astype(np.float64)
-            bq = _npz_field(d, path, "body_quat_w").astype(np.float64)
+            fps = _npz_fps(d, path)
+            jp = _npz_field(d, path, "joint_pos")
+            bp = _npz_field(d, path, "body_pos_w")
+            bq = _npz_field(d, path, "body_quat_w")
             if (
                 bp.ndim != 3
                 or bp.shape[2] != 3
@@ -298,12 +309,14 @@ def load_npz(path: str | os.PathLike) -> MotionClip:
                     f"{path}: body_pos_w {bp.shape} / body_quat_w {bq.shape} "
                     "must be (T, B, 3) / (T, B, 4)"
                 )
+            if jp.ndim != 2:
+                raise MotionFormatError(f"{path}: joint_pos {jp.shape} must be (T, joints)")
             if bp.shape[0] != jp.shape[0]:
                 raise MotionFormatError(
                     f"{path}: body arrays have {bp.shape[0]} frames, joint_pos has {jp.shape[0]}"
                 )
             clip = MotionClip(
-                fps=float(fps[0]),
+                fps=fps,
                 root_pos=bp[:, 0],
                 root_quat=bq[:, 0],
                 joint_pos=jp,

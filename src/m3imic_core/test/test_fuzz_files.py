@@ -8,6 +8,7 @@ import json
 import struct
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -126,3 +127,27 @@ def safetensors_like(draw):
 @given(content=st.one_of(st.binary(max_size=300), safetensors_like()))
 def test_policy_artifact_loader(tmp_path, content):
     _load(artifact.load_artifact, tmp_path / "policy.safetensors", content, artifact.ArtifactError)
+
+
+@pytest.mark.parametrize(
+    "fields, words",
+    [
+        ({"joint_pos": np.array("x")}, "field 'joint_pos' must hold numbers, holds <U1"),
+        ({"body_quat_w": np.array(["x"] * 4)}, "field 'body_quat_w' must hold numbers"),
+        ({"joint_pos": np.array(0.1)}, "joint_pos () must be (T, joints)"),
+        ({"fps": np.array([50.0, 60.0])}, "field 'fps' must hold one number, has 2"),
+    ],
+)
+def test_an_npz_field_of_the_wrong_kind_is_refused_naming_it(tmp_path, fields, words):
+    """Found by the fuzzer: a string or 0-d field raised NumPy's own ValueError / IndexError."""
+    arrays = {
+        "fps": np.array(50.0),
+        "joint_pos": np.zeros((3, 29)),
+        "body_pos_w": np.zeros((3, 2, 3)),
+        "body_quat_w": np.tile([1.0, 0.0, 0.0, 0.0], (3, 2, 1)),
+    } | fields
+    path = tmp_path / "clip.npz"
+    np.savez(path, **arrays)
+    with pytest.raises(motion.MotionFormatError) as e:
+        motion.load_clip(path)
+    assert str(path) in str(e.value) and words in str(e.value)
