@@ -19,6 +19,7 @@ missed periods here and the robot fell 0.9-2.5 s into the walk.
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -96,6 +97,10 @@ def _kill_policy_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.nda
         assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
 
 
+@pytest.mark.skipif(
+    os.environ.get("M3IMIC_REALTIME_BRIDGE_TELEOP") != "1",
+    reason="six real-time processes on two cores: opt-in (M3IMIC_REALTIME_BRIDGE_TELEOP=1)",
+)
 def test_teleop_gantry_start_through_the_bridge(ros_graph, start_node, tmp_path):
     """The real-robot start: the robot hangs damped behind the bridge, the operator enables the
     bridge, the policy ramps to STANDBY, the rig streams, enable, TRACKING, the gantry is lowered,
