@@ -11,9 +11,10 @@ running ``spin_once`` and the node could not close.
 
 Every node spins on rclpy's ``EventsExecutor`` (its wait and dispatch loop in
 C++) unless it asks for another: rclpy's Python ``SingleThreadedExecutor``
-costs about twice the CPU per callback, and with six nodes on two cores
-taking 200 Hz state and ``/clock`` streams that was what made the real-time
-bridge path miss control periods (``docs/reliability.md``).
+costs about twice the CPU per callback, and with five node processes and a
+monitor on two cores taking 200 Hz state and ``/clock`` streams that was what
+made the real-time bridge path miss control periods (measured in the
+m3imic_bridge README).
 """
 
 from __future__ import annotations
