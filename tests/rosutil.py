@@ -30,8 +30,6 @@ from __future__ import annotations
 
 import itertools
 import os
-import signal
-import subprocess
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -43,10 +41,11 @@ _counter = itertools.count()
 
 
 def _load_bringup_module(name: str):
-    """``m3imic_bringup.<name>`` loaded from its source file. ``ros_args`` (``-p name:=value``) and
-    ``ros_domain`` (domain lease, isolated environment) are the one definition the stack runner uses
-    too; both are dependency-free, so every package's tests can use them under ``colcon test`` without
-    depending on m3imic_bringup being built or on the path."""
+    """``m3imic_bringup.<name>`` loaded from its source file. ``ros_args`` (``-p name:=value``, the
+    command line), ``ros_domain`` (domain lease, isolated environment) and ``node_process`` (the
+    child process) are the one definition the stack runner uses too; all are dependency-free, so
+    every package's tests can use them under ``colcon test`` without depending on m3imic_bringup
+    being built or on the path."""
     import importlib.util
     import sys
 
@@ -65,6 +64,10 @@ ros_domain = _load_bringup_module("ros_domain")
 DOMAIN_MIN, DOMAIN_MAX = ros_domain.DOMAIN_MIN, ros_domain.DOMAIN_MAX
 DomainLease = ros_domain.DomainLease  # a ROS_DOMAIN_ID no other run on this machine holds
 isolated_env = ros_domain.isolated_env  # that domain, localhost only, unbuffered node output
+ros_args = _load_bringup_module("ros_args")
+param_literal = ros_args.param_literal  # a value as `-p name:=value` expects it (YAML)
+param_args = ros_args.param_args  # ["-p", "name:=value", ...]
+node_process = _load_bringup_module("node_process")  # Popen, log file, SIGINT -> SIGKILL stop
 
 
 # --------------------------------------------------------------- skipping ---
@@ -213,8 +216,8 @@ def executable_path(package: str, executable: str) -> Path:
     return INSTALL_DIR / package / "lib" / package / executable
 
 
-class NodeProcess:
-    """An installed node executable run as a subprocess (as `ros2 run` would)."""
+class NodeProcess(node_process.NodeProcess):
+    """An installed node executable run as a subprocess (as `ros2 run` would), on ``domain_id``."""
 
     def __init__(
         self,
@@ -230,87 +233,30 @@ class NodeProcess:
         params_file: str | Path | None = None,
         log_level: str | None = None,
         env: dict | None = None,
+        prefix: Iterable[str] = (),
     ) -> None:
         exe = executable_path(package, executable)
         if not os.access(exe, os.X_OK):
             raise FileNotFoundError(
                 f"{exe} is not an executable (is {package} built? does setup.cfg set install_scripts=$base/lib/{package}?)"
             )
-        cmd = [str(exe), *args, "--ros-args"]
-        if node_name:
-            cmd += ["-r", f"__node:={node_name}"]
-        for key, value in (remappings or {}).items():
-            cmd += ["-r", f"{key}:={value}"]
-        if params_file:
-            cmd += ["--params-file", str(params_file)]
-        cmd += param_args(parameters)
-        if log_level:
-            cmd += ["--log-level", log_level]
-        self.cmd = cmd
-        self.name = node_name or executable
-        log_dir = Path(log_dir)
-        log_dir.mkdir(parents=True, exist_ok=True)
-        self.log_path = log_dir / f"{self.name}.log"
-        self._log = open(self.log_path, "wb")
-        self._log.write(("$ " + " ".join(cmd) + "\n").encode())
-        self._log.flush()
-        full_env = isolated_env(domain_id, env)
-        self.proc = subprocess.Popen(
-            cmd,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env=full_env,
-            cwd=str(log_dir),
-            start_new_session=True,  # our signals reach the node only, not pytest
+        cmd = ros_args.node_command(
+            exe,
+            args=args,
+            node_name=node_name,
+            remappings=remappings,
+            params_file=params_file,
+            parameters=parameters,
+            log_level=log_level,
+            prefix=prefix,
         )
-        self.returncode: int | None = None
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def log_text(self) -> str:
-        """Everything the node printed so far (also after stop())."""
-        if not self._log.closed:
-            self._log.flush()
-        return self.log_path.read_text(errors="replace")
-
-    def stop(self, timeout: float = 10.0) -> int:
-        """SIGINT (what Ctrl-C / ros2 launch send), then SIGTERM, then SIGKILL."""
-        if self.proc.poll() is None:
-            for sig, wait in (
-                (signal.SIGINT, timeout),
-                (signal.SIGTERM, 3.0),
-                (signal.SIGKILL, 3.0),
-            ):
-                try:
-                    self.proc.send_signal(sig)
-                except ProcessLookupError:
-                    break
-                try:
-                    self.proc.wait(wait)
-                    break
-                except subprocess.TimeoutExpired:
-                    continue
-        self.returncode = self.proc.wait()
-        if not self._log.closed:
-            self._log.close()
-        return self.returncode
-
-    def __enter__(self) -> NodeProcess:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
-
-
-ros_args = _load_bringup_module("ros_args")
-param_literal = ros_args.param_literal  # a value as `-p name:=value` expects it (YAML)
-param_args = ros_args.param_args  # ["-p", "name:=value", ...]
+        super().__init__(
+            cmd,
+            name=node_name or executable,
+            log_dir=log_dir,
+            env=isolated_env(domain_id, env),
+            cwd=log_dir,  # a node writing relative paths writes beside its log
+        )
 
 
 #: what a stack run through the G1 bridge needs built

@@ -6,6 +6,7 @@ import re
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import pytest
@@ -174,3 +175,51 @@ def test_param_literals():
 def test_executable_path_is_ros2_run_layout():
     p = rosutil.executable_path("m3imic_sim", "sim_node")
     assert p.parts[-4:] == ("m3imic_sim", "lib", "m3imic_sim", "sim_node")
+
+
+def test_node_command_is_ros2_runs():
+    cmd = rosutil.ros_args.node_command(
+        "/x/lib/p/node",
+        args=("--flag",),
+        node_name="n",
+        remappings={"/a": "/b"},
+        params_file="p.yaml",
+        parameters={"rate": 50.0},
+        log_level="debug",
+        prefix=("nice", "-n", "15"),
+    )
+    assert cmd == [
+        *("nice", "-n", "15", "/x/lib/p/node", "--flag", "--ros-args"),
+        *("-r", "__node:=n", "-r", "/a:=/b", "--params-file", "p.yaml"),
+        *("-p", "rate:=50.0", "--log-level", "debug"),
+    ]
+
+
+def test_node_process_is_shared_and_stops_with_sigint(tmp_path):
+    """One child-process definition for tests/rosutil.py and the stack runner: the log holds the
+    command and the output, SIGINT is what a node gets first, and a prefix keeps the pid."""
+    assert (
+        Path(rosutil.node_process.__file__)
+        == rosutil.REPO_ROOT / "src/m3imic_bringup/m3imic_bringup/node_process.py"
+    )
+    assert issubclass(rosutil.NodeProcess, rosutil.node_process.NodeProcess)
+    code = (
+        "import os, signal, sys, time\n"
+        "signal.signal(signal.SIGINT, lambda *a: (print('sigint', os.getpid()), sys.exit(3)))\n"
+        "print('up', os.nice(0), flush=True)\n"
+        "time.sleep(30)\n"
+    )
+    p = rosutil.node_process.NodeProcess(
+        ["nice", "-n", "5", sys.executable, "-c", code],
+        name="child",
+        log_dir=tmp_path,
+        env=dict(os.environ),
+    )
+    deadline = time.monotonic() + 20
+    while "\nup " not in p.log_text() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert p.alive()
+    assert p.stop(timeout=5.0) == 3 and not p.alive() and p.returncode == 3
+    log = p.log_text()
+    assert log.startswith("$ nice -n 5 ")
+    assert f"up {os.nice(0) + 5}" in log and f"sigint {p.pid}" in log  # niced, the same pid

@@ -10,6 +10,9 @@ low-level examples) resends the newest command sealed with its CRC, turns LowSta
 * fault (the robot modality's run): the policy node killed (SIGKILL) — the bridge's watchdog sends
   damping LowCmds (kp = 0 on every motor) within its timeout, and the robot is never commanded a
   non-finite value.
+* the teleop gantry start through the bridge: six real-time processes (sim, bridge, policy,
+  mocap_ee_node, the rig, the test's monitor); the run is judged by ``/sim/status`` and
+  ``/policy/status`` (no ground truth), which leaves the two cores a third of their time free.
 
 The test's own LowCmd reader takes the bytes (``raw=True``) as the sim does: 500 rclpy message
 objects a second would cost it a sixth of a core. Every process spins on rclpy's EventsExecutor
@@ -19,7 +22,6 @@ missed periods here and the robot fell 0.9-2.5 s into the walk.
 
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np
@@ -97,10 +99,6 @@ def _kill_policy_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.nda
         assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
 
 
-@pytest.mark.skipif(
-    os.environ.get("M3IMIC_REALTIME_BRIDGE_TELEOP") != "1",
-    reason="six real-time processes on two cores: opt-in (M3IMIC_REALTIME_BRIDGE_TELEOP=1)",
-)
 def test_teleop_gantry_start_through_the_bridge(ros_graph, start_node, tmp_path):
     """The real-robot start: the robot hangs damped behind the bridge, the operator enables the
     bridge, the policy ramps to STANDBY, the rig streams, enable, TRACKING, the gantry is lowered,

@@ -124,9 +124,15 @@ def launcher(domain: int, log_dir: Path, user_domain: bool) -> Callable:
     """Starts a node process on ``domain`` as ``ros2 run`` would, its output in ``log_dir``."""
     env = isolated_env(domain, keep_discovery=user_domain)
 
-    def launch(pkg, exe, parameters=None, node_name=None):
+    def launch(pkg, exe, parameters=None, node_name=None, prefix=()):
         return NodeProcess(
-            pkg, exe, parameters=parameters, node_name=node_name, log_dir=log_dir, env=env
+            pkg,
+            exe,
+            parameters=parameters,
+            node_name=node_name,
+            log_dir=log_dir,
+            env=env,
+            prefix=prefix,
         )
 
     return launch

@@ -46,9 +46,15 @@ class Monitor:
     loses no period; frames lost anyway are reported (``missing_frames``).
     It also keeps the newest ``/policy/status``, ``/sim/status`` and counts
     ``/joint_command`` messages with a non-finite entry (there must be none).
+
+    ``ground_truth=False`` leaves out the three 200 Hz state streams (nothing is recorded): a run
+    scored by the sim's status alone, as the teleoperation start, then costs the monitor a small
+    part of the half core that parsing every body pose as message objects takes.
     """
 
-    def __init__(self, context, recorder: TrackingRecorder, modality: str) -> None:
+    def __init__(
+        self, context, recorder: TrackingRecorder, modality: str, ground_truth: bool = True
+    ) -> None:
         import rclpy
         from nav_msgs.msg import Odometry
         from rclpy.parameter import Parameter
@@ -77,13 +83,16 @@ class Monitor:
         be = QoSProfile(depth=1000, reliability=ReliabilityPolicy.BEST_EFFORT)
         self._pending: dict[int, dict] = {}
         self._names = None
-        n.create_subscription(
-            BodyPoses, "/sim/ground_truth/body_poses", lambda m: self._part(m, "bodies"), be
-        )
-        n.create_subscription(
-            Odometry, "/sim/ground_truth/odom", lambda m: self._part(m, "odom"), be
-        )
-        n.create_subscription(JointState, "/joint_states", lambda m: self._part(m, "joints"), be)
+        if ground_truth:
+            n.create_subscription(
+                BodyPoses, "/sim/ground_truth/body_poses", lambda m: self._part(m, "bodies"), be
+            )
+            n.create_subscription(
+                Odometry, "/sim/ground_truth/odom", lambda m: self._part(m, "odom"), be
+            )
+            n.create_subscription(
+                JointState, "/joint_states", lambda m: self._part(m, "joints"), be
+            )
         ref_type = MESSAGE_TYPES[modality]
         # commands and references are scored per period too (tracking fraction, first tracking frame, the
         # reference start): the same backlog. A monitor slower than the lockstep loop (it parses every body

@@ -1,13 +1,14 @@
 """``--ros-args`` for an installed node: parameter values as ``-p name:=value`` takes them.
 
 One definition for the stack runner (:class:`m3imic_bringup.stack.NodeProcess`)
-and the tests' node launcher (``tests/rosutil.py``). Dependency-free on
-purpose: importing it pulls in neither rclpy nor numpy.
+and the tests' node launcher (``tests/rosutil.py``): parameter literals and the whole command line
+(:func:`node_command`). Dependency-free on purpose: importing it pulls in neither rclpy nor numpy.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from pathlib import Path
 
 # Plain words the ROS parameter parser (YAML) reads as a bool or nothing rather than as a string.
 _YAML_WORDS = {"true", "false", "yes", "no", "on", "off", "y", "n", "null", "~"}
@@ -54,3 +55,32 @@ def param_args(parameters: Mapping[str, object] | None) -> list[str]:
     for name, value in (parameters or {}).items():
         out += ["-p", f"{name}:={param_literal(value)}"]
     return out
+
+
+def node_command(
+    executable: str | Path,
+    *,
+    args: Iterable[str] = (),
+    node_name: str | None = None,
+    remappings: Mapping[str, str] | None = None,
+    params_file: str | Path | None = None,
+    parameters: Mapping[str, object] | None = None,
+    log_level: str | None = None,
+    prefix: Iterable[str] = (),
+) -> list[str]:
+    """The command line ``ros2 run`` runs: ``[*prefix, executable, *args, "--ros-args", ...]``.
+
+    ``prefix`` is a wrapper that execs the node in its own place (same pid), e.g.
+    ``("nice", "-n", "10")`` or ``("chrt", "-f", "50")``.
+    """
+    cmd = [*prefix, str(executable), *args, "--ros-args"]
+    if node_name:
+        cmd += ["-r", f"__node:={node_name}"]
+    for key, value in (remappings or {}).items():
+        cmd += ["-r", f"{key}:={value}"]
+    if params_file:
+        cmd += ["--params-file", str(params_file)]
+    cmd += param_args(parameters)
+    if log_level:
+        cmd += ["--log-level", log_level]
+    return cmd

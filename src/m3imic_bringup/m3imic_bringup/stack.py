@@ -27,7 +27,7 @@ clip frame 1 (frame 0 is the lockstep sim's idle advance before the first
 command).
 
 The processes are started through a ``launch(package, executable,
-parameters=..., node_name=...)`` callable returning an object with
+parameters=..., node_name=..., [prefix=...])`` callable returning an object with
 ``alive()``, ``stop()`` and ``log_text()``: :class:`NodeProcess` here for
 the demo, the ``start_node`` fixture of the repository's ``conftest.py`` in tests (its
 own ROS domain per test).
@@ -36,8 +36,6 @@ own ROS domain per test).
 from __future__ import annotations
 
 import os
-import signal
-import subprocess
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -46,10 +44,11 @@ from pathlib import Path
 from m3imic_core import robot
 from m3imic_ros import convert
 
+from . import node_process
 from .clips import ReferenceClip
 from .monitor import REFERENCE_TOPICS, Monitor, command_kind  # noqa: F401 - command_kind: API
 from .recorder import TrackingRecorder
-from .ros_args import param_args
+from .ros_args import node_command
 from .ros_domain import DomainLease, isolated_env  # noqa: F401 - part of this module's API (demo, parity)
 
 MODALITIES = ("robot", "human", "ee")
@@ -159,8 +158,8 @@ def executable(package: str, exe: str) -> Path:
     return Path(get_package_prefix(package)) / "lib" / package / exe
 
 
-class NodeProcess:
-    """An installed node run as ``ros2 run`` would, output to a log file, stopped with SIGINT."""
+class NodeProcess(node_process.NodeProcess):
+    """An installed node run as ``ros2 run`` would, output to ``log_dir/<name>.log``, stopped with SIGINT."""
 
     def __init__(
         self,
@@ -174,50 +173,16 @@ class NodeProcess:
         prefix: tuple[str, ...] = (),
     ) -> None:
         # prefix: a wrapper the node runs under, e.g. ("chrt", "-f", "50") for SCHED_FIFO
-        cmd = [*prefix, str(executable(package, exe)), "--ros-args"]
-        if node_name:
-            cmd += ["-r", f"__node:={node_name}"]
-        cmd += param_args(parameters)
-        self.name = node_name or exe
-        Path(log_dir).mkdir(parents=True, exist_ok=True)
-        self.log_path = Path(log_dir) / f"{self.name}.log"
-        self._log = open(self.log_path, "wb")
-        self._log.write(("$ " + " ".join(cmd) + "\n").encode())
-        self._log.flush()
+        cmd = node_command(
+            executable(package, exe), node_name=node_name, parameters=parameters, prefix=prefix
+        )
         e = dict(os.environ if env is None else env)
         e.setdefault("PYTHONUNBUFFERED", "1")
         e.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-        self.proc = subprocess.Popen(
-            cmd,
-            stdout=self._log,
-            stderr=subprocess.STDOUT,
-            stdin=subprocess.DEVNULL,
-            env=e,
-            start_new_session=True,
-        )
-
-    def alive(self) -> bool:
-        return self.proc.poll() is None
-
-    def log_text(self) -> str:
-        self._log.flush()
-        return self.log_path.read_text(errors="replace")
+        super().__init__(cmd, name=node_name or exe, log_dir=log_dir, env=e)
 
     def stop(self, timeout: float = 15.0) -> int:
-        for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
-            if self.proc.poll() is not None:
-                break
-            try:
-                self.proc.send_signal(sig)
-                self.proc.wait(wait)
-            except subprocess.TimeoutExpired:
-                continue
-            except ProcessLookupError:
-                break
-        rc = self.proc.wait()
-        if not self._log.closed:
-            self._log.close()
-        return rc
+        return super().stop(timeout)
 
 
 # ------------------------------------------------------------------ run ---
@@ -235,6 +200,7 @@ class StackRun:
         context,
         clip: ReferenceClip | None = None,
         log: Callable[[str], None] = print,
+        ground_truth: bool = True,
     ) -> None:
         from m3imic_ros.node_main import make_executor
 
@@ -243,7 +209,7 @@ class StackRun:
         self.log = log
         self.clip = clip or ReferenceClip.load(cfg.clip)
         self.recorder = TrackingRecorder(self.clip, cfg.seconds)
-        self.monitor = Monitor(context, self.recorder, cfg.modality)
+        self.monitor = Monitor(context, self.recorder, cfg.modality, ground_truth)
         self.executor = make_executor(context=context)  # the monitor takes every state the nodes do
         self.executor.add_node(self.monitor.node)
         self.specs = node_parameters(cfg, self.clip)
@@ -302,10 +268,12 @@ class StackRun:
                 f"[stack] {client.srv_name}: no answer in {attempt_timeout:.0f} s; asking again"
             )
 
-    def start_node(self, name: str):
+    def start_node(self, name: str, prefix: tuple[str, ...] = ()):
+        """Start ``specs[name]``; ``prefix`` wraps it (``("nice", "-n", "10")``)."""
         pkg, exe, params = self.specs[name]
         self._stopped.discard(name)
-        self.procs[name] = self.launch(pkg, exe, parameters=params, node_name=name)
+        kw = {"prefix": prefix} if prefix else {}
+        self.procs[name] = self.launch(pkg, exe, parameters=params, node_name=name, **kw)
         return self.procs[name]
 
     def stop_node(self, name: str) -> int:

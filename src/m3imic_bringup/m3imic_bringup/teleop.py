@@ -52,6 +52,9 @@ STEPS = (
 )
 
 
+#: the rig stand-in runs at a low CPU priority (it stands for another machine)
+RIG_PREFIX = ("nice", "-n", "15")
+
 #: the step a real G1 adds before the first of STEPS (bridge README, gantry procedure)
 BRIDGE_STEP = (
     "the hanging robot's low-level link: g1_bridge_node, enabled by the operator (damping)",
@@ -79,7 +82,9 @@ class TeleopConfig:
 
 def teleop_specs(cfg: TeleopConfig) -> dict[str, tuple[str, str, dict]]:
     """name -> (package, executable, parameters) of the teleoperation stack."""
-    sim = {"clock_mode": "realtime", "hold_base": True, "publish_ground_truth": True}
+    # no ground truth: the run is judged by /sim/status (fallen) and /policy/status, as a person
+    # at a real robot judges it, and six real-time processes on two cores need the CPU
+    sim = {"clock_mode": "realtime", "hold_base": True, "publish_ground_truth": False}
     if cfg.video_path:
         sim["video_path"] = cfg.video_path
     pol = {
@@ -127,6 +132,7 @@ class TeleopRun(StackRun):
             context,
             clip=clip,
             log=log,
+            ground_truth=False,
         )
         self.tcfg = cfg
         self.specs = teleop_specs(cfg)
@@ -182,7 +188,10 @@ class TeleopRun(StackRun):
         self._event(STEPS[1][0])
         self.start_node("reference")
         if "rig" in self.specs:
-            self.start_node("rig")
+            # the stand-in for the operator's rig, which is not the robot's computer: its start-up
+            # (a core for 1.5 s: imports, the model, the clip's links) must not take the periods
+            # of the sim, bridge and policy, which it did on two cores
+            self.start_node("rig", prefix=RIG_PREFIX)
 
         def live() -> bool:
             r = m.reference_status
