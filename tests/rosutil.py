@@ -307,3 +307,14 @@ def run_teleop(cfg, start_node, context) -> dict:
     assert states[states.index("STANDBY") :][:2] == ["STANDBY", "TRACKING"], states
     assert "DAMPING" not in states and res["nonfinite_commands"] == 0, states
     return res
+
+
+def assert_teleop_latency(res: dict, live_mode: str) -> None:
+    """The operator-to-robot latency shows on ``/policy/status``, and delay mode adds its preview
+    delay (0.36 s) to it."""
+    lat, delay = res["reference_latency_mean_s"], res["preview_delay_s"]
+    assert lat is not None and 0.0 <= lat < 0.5 + delay, res
+    if live_mode == "delay":
+        assert abs(delay - 0.36) < 1e-6 and lat >= 0.36, res
+    else:
+        assert delay == 0.0, res

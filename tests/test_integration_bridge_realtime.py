@@ -7,10 +7,11 @@ low-level examples) resends the newest command sealed with its CRC, turns LowSta
 
 * tracking: the built-in walk, 2 s, free-standing, each modality, through the bridge in real time
   — the direct real-time path's checks (tests/test_integration_realtime.py);
-* fault (the robot modality's run): the policy node killed (SIGKILL) — the bridge's watchdog sends
-  damping LowCmds (kp = 0 on every motor) within its timeout, and the robot is never commanded a
-  non-finite value.
-* the teleop gantry start through the bridge: six real-time processes (sim, bridge, policy,
+* faults: the policy node killed (SIGKILL, the robot modality's run) — the bridge's watchdog sends
+  damping LowCmds (kp = 0 on every motor) within its timeout; the E-stop (the human modality's
+  run) — the policy's damping reaches every motor as kp = 0 and stays; the robot is never commanded
+  a non-finite value.
+* the teleop gantry start through the bridge, hold and delay mode: six real-time processes (sim, bridge, policy,
   mocap_ee_node, the rig, the test's monitor); the run is judged by ``/sim/status`` and
   ``/policy/status`` (no ground truth), which leaves the two cores a third of their time free.
 
@@ -75,8 +76,38 @@ def test_bridge_path_tracks_in_real_time(modality, ros_graph, start_node, tmp_pa
             assert np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
         if modality == "robot":
             _kill_policy_expect_damping(run, lowcmds)
+        elif modality == "human":
+            _estop_expect_damping(run, lowcmds)
     finally:
         run.close()
+
+
+def _damping(rec: np.ndarray) -> bool:
+    return bool(np.all(rec["motor_cmd"]["kp"][: robot.NUM_JOINTS] == 0.0))
+
+
+def _estop_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.ndarray]]) -> None:
+    """The E-stop on the latched topic: the policy commands DAMPING, the bridge forwards kp = 0
+    to every motor and keeps it so, sealed and finite."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import Bool
+
+    latched = QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    )
+    pub = run.monitor.node.create_publisher(Bool, "/policy/estop", latched)
+    n0 = len(lowcmds)
+    pub.publish(Bool(data=True))
+    assert run.spin_until(lambda: any(_damping(r) for _, r in lowcmds[n0:]), 10.0), (
+        "no damping LowCmd after the E-stop"
+    )
+    first = next(i for i, (_, r) in enumerate(lowcmds[n0:], n0) if _damping(r))
+    run.spin_for(0.5)
+    after = lowcmds[first:]
+    assert len(after) > 50 and all(_damping(r) for _, r in after), "damping must hold"
+    for _, rec in after:
+        assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
+    assert run.monitor.policy_status.state == "DAMPING", run.monitor.policy_status.message
 
 
 def _kill_policy_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.ndarray]]) -> None:
@@ -86,25 +117,27 @@ def _kill_policy_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.nda
     t_kill = time.monotonic()
     run.procs["policy_node"].proc.kill()
 
-    def damping(rec: np.ndarray) -> bool:
-        return bool(np.all(rec["motor_cmd"]["kp"][: robot.NUM_JOINTS] == 0.0))
-
-    assert run.spin_until(lambda: any(damping(r) for _, r in lowcmds[n0:]), 10.0), (
+    assert run.spin_until(lambda: any(_damping(r) for _, r in lowcmds[n0:]), 10.0), (
         "no damping LowCmd after the policy was killed"
     )
-    t_damp = next(s for s, r in lowcmds[n0:] if damping(r))
+    t_damp = next(s for s, r in lowcmds[n0:] if _damping(r))
     print(f"damping LowCmd {1000 * (t_damp - t_kill):.0f} ms after the kill")
     assert t_damp - t_kill < 2.0
     for _, rec in lowcmds[n0:]:
         assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
 
 
-def test_teleop_gantry_start_through_the_bridge(ros_graph, start_node, tmp_path):
+@pytest.mark.parametrize("live_mode", ["hold", "delay"])
+def test_teleop_gantry_start_through_the_bridge(live_mode, ros_graph, start_node, tmp_path):
     """The real-robot start: the robot hangs damped behind the bridge, the operator enables the
     bridge, the policy ramps to STANDBY, the rig streams, enable, TRACKING, the gantry is lowered,
-    and the robot stands — every command through LowCmd / LowState."""
+    and the robot stands — every command through LowCmd / LowState; the latency checks of the
+    direct path's teleop test."""
     from m3imic_bringup.teleop import TeleopConfig
 
-    cfg = TeleopConfig(seconds=3.0, live_mode="hold", lead_in=30.0, ramp_duration=1.0, bridge=True)
+    cfg = TeleopConfig(
+        seconds=3.0, live_mode=live_mode, lead_in=30.0, ramp_duration=1.0, bridge=True
+    )
     res = rosutil.run_teleop(cfg, start_node, ros_graph.context)
     assert any("bridge enabled" in e for _, e in res["events"]), res["events"]
+    rosutil.assert_teleop_latency(res, live_mode)

@@ -51,10 +51,4 @@ def test_teleop_starts_on_the_gantry_and_stands_after_release(
 ):
     cfg = TeleopConfig(seconds=3.0, live_mode=live_mode, lead_in=30.0, ramp_duration=1.0)
     res = rosutil.run_teleop(cfg, start_node, ros_graph.context)
-    # the operator-to-robot latency shows, and delay mode adds its preview delay to it
-    lat, delay = res["reference_latency_mean_s"], res["preview_delay_s"]
-    assert lat is not None and 0.0 <= lat < 0.5 + delay, res
-    if live_mode == "delay":
-        assert delay == pytest.approx(0.36) and lat >= 0.36, res
-    else:
-        assert delay == 0.0, res
+    rosutil.assert_teleop_latency(res, live_mode)
