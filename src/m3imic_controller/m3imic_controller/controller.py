@@ -400,16 +400,14 @@ class PolicyController:
     def _state_fresh(self, st: RobotState | None, now: float) -> bool:
         if st is None:
             return False
-        oldest, newest = (
-            now - min(st.joints_time, st.imu_time),
-            now - max(st.joints_time, st.imu_time),
-        )
-        return oldest <= self.cfg.state_timeout and newest >= -self.cfg.state_timeout
+        # a part stamped in the future (a clock jumped back) is as untrustworthy as a stale one
+        newest = now - max(st.joints_time, st.imu_time)
+        return st.age(now) <= self.cfg.state_timeout and newest >= -self.cfg.state_timeout
 
     def state_age(self, now: float) -> float:
         """now - the older stamp of the newest joints and IMU; -1 before both have arrived."""
         st = self.robot_state()
-        return -1.0 if st is None else float(now - min(st.joints_time, st.imu_time))
+        return -1.0 if st is None else float(st.age(now))
 
     def reference_age(self, now: float) -> float:
         ref = self._ref(self.modality)
