@@ -21,7 +21,9 @@ from m3imic_core import layout, parameters
 from m3imic_core.parameters import Spec
 from m3imic_core.parameters import param as _p
 
-EXECUTORS = ("events", "single_threaded")  #: values of the executor parameter
+#: values of the executor parameter: the names of m3imic_ros.node_main.EXECUTORS (this module is
+#: ROS-free; test_node_config checks that the two agree)
+EXECUTORS = ("events", "single_threaded")
 
 
 @dataclass(frozen=True)

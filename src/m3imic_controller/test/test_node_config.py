@@ -73,3 +73,12 @@ def test_controller_config_carries_every_controller_value():
             assert getattr(c, f.name) == getattr(cfg, f.name) != specs()[f.name][0]
             checked += 1
     assert checked == 18
+
+
+def test_executor_choices_are_the_executors_node_main_builds():
+    pytest.importorskip("rclpy", reason="rclpy not installed")
+    from m3imic_controller.node_config import EXECUTORS
+    from m3imic_ros.node_main import EXECUTORS as BUILT
+
+    assert EXECUTORS == tuple(BUILT)
+    assert specs()["executor"][1].choices == EXECUTORS

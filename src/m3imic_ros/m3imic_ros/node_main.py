@@ -45,13 +45,18 @@ class ConfigRefused(ValueError):
     """The node was given parameters it does not declare."""
 
 
+#: executor kinds by name: rclpy's C++ ``EventsExecutor`` (the default), its Python one
+EXECUTORS: dict[str, type[Executor]] = {
+    "events": EventsExecutor,
+    "single_threaded": SingleThreadedExecutor,
+}
+
+
 def make_executor(kind: str = "events", context=None) -> Executor:
-    """``events``: rclpy's C++ ``EventsExecutor`` (the default); ``single_threaded``: rclpy's Python one."""
-    if kind == "events":
-        return EventsExecutor(context=context)
-    if kind == "single_threaded":
-        return SingleThreadedExecutor(context=context)
-    raise ValueError(f"executor {kind!r}: choose events or single_threaded")
+    """An executor of :data:`EXECUTORS` by name, on ``context``."""
+    if kind not in EXECUTORS:
+        raise ValueError(f"executor {kind!r}: choose one of {list(EXECUTORS)}")
+    return EXECUTORS[kind](context=context)
 
 
 def spin_until_stopped(node: Node, executor: Executor, running: Callable[[], bool]) -> None:
