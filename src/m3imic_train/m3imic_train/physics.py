@@ -19,6 +19,14 @@ touching observations, rewards or terminations:
 The PD law lives in the scene's affine actuators (``m3imic_core.scene``),
 exactly as the sim node applies it, and both backends draw the same
 per-instance randomisation from the same seed (:func:`draw_randomization`).
+
+After every call the position- and velocity-stage sensors (body poses and velocities, the IMU
+orientation and gyro) describe the state in ``qpos``/``qvel``, as the sim node's readouts do
+(``Simulator.refresh``): MuJoCo computes sensors at the start of ``mj_step``, so those a step
+leaves behind are one physics step (5 ms) older than its state, and the policy would see its
+IMU lag its joints in training only. A kinematics pass refreshes them (a third of the cost of
+a forward pass); the acceleration-stage ones (contact forces, accelerometer: rewards only)
+need the constraint solve and stay those of the last physics step's start.
 """
 
 from __future__ import annotations
@@ -147,6 +155,17 @@ def wp_to_numpy(wp, array) -> np.ndarray:
     return wp.to_torch(array).cpu().numpy()
 
 
+def kinematic_sensor_columns(m: mujoco.MjModel) -> np.ndarray:
+    """The ``sensordata`` columns of the position- and velocity-stage sensors."""
+    stages = (int(mujoco.mjtStage.mjSTAGE_POS), int(mujoco.mjtStage.mjSTAGE_VEL))
+    cols = [
+        np.arange(m.sensor_adr[i], m.sensor_adr[i] + m.sensor_dim[i])
+        for i in range(m.nsensor)
+        if int(m.sensor_needstage[i]) in stages
+    ]
+    return np.concatenate(cols) if cols else np.zeros(0, dtype=int)
+
+
 def _default_state(m: mujoco.MjModel) -> mujoco.MjData:
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key("default").id)
@@ -195,6 +214,7 @@ class MujocoRolloutBackend:
         self._state_out = np.empty((num_envs, decimation, self.nstate))
         self._sens_out = np.empty((num_envs, decimation, m.nsensordata))
         self._ctrl = np.empty((num_envs, decimation, m.nu))
+        self._kin_sensors = kinematic_sensor_columns(m)
         self._checked = False
         self._fk_data = mujoco.MjData(m)
 
@@ -211,9 +231,27 @@ class MujocoRolloutBackend:
             mujoco.mj_forward(m, d)
             self._sens[e] = d.sensordata
 
+    def _refresh_kinematic_sensors(self, ids) -> None:
+        """Position- and velocity-stage sensors of instances ``ids`` for their current state."""
+        d, cols = self._fk_data, self._kin_sensors
+        for e in ids:
+            m = self.models[e]
+            mujoco.mj_setState(m, d, self.state[e], self._spec)
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            mujoco.mj_sensorPos(m, d)
+            mujoco.mj_comVel(m, d)
+            # explicitly: mj_sensorVel reuses subtree velocities it finds flagged in the data,
+            # which are the previous instance's here
+            mujoco.mj_subtreeVel(m, d)
+            mujoco.mj_sensorVel(m, d)
+            self._sens[e, cols] = d.sensordata[cols]
+
     def add_velocity(self, env_ids, dqvel) -> None:
-        """Add a velocity change (e.g. a push) to instances ``env_ids``."""
-        self.state[_host(env_ids), self._qvel_sl] += _host(dqvel, np.float64)
+        """Add a velocity change (e.g. a push) to instances ``env_ids``; their sensors see it."""
+        ids = np.atleast_1d(_host(env_ids))
+        self.state[ids, self._qvel_sl] += _host(dqvel, np.float64)
+        self._refresh_kinematic_sensors(ids)
 
     def step(self, ctrl) -> None:
         """Advance all instances ``decimation`` physics steps holding ``ctrl`` (N, nu)."""
@@ -231,6 +269,7 @@ class MujocoRolloutBackend:
         self._checked = True
         self.state[:] = self._state_out[:, -1]
         self._sens[:] = self._sens_out[:, -1]
+        self._refresh_kinematic_sensors(range(self.num_envs))
 
     def close(self) -> None:
         self._rollout.close()
@@ -322,12 +361,7 @@ class MujocoWarpBackend:
         return torch.as_tensor(env_ids, dtype=torch.long, device=self.device).reshape(-1)
 
     def set_state(self, env_ids, qpos, qvel) -> None:
-        """Teleport instances ``env_ids`` and refresh their sensors (no time passes).
-
-        MuJoCo Warp's forward pass runs on every world; the sensor rows of the other
-        instances are put back afterwards, so they keep the values of their last step (as the
-        rollout backend's do).
-        """
+        """Teleport instances ``env_ids`` and refresh their sensors (no time passes)."""
         ids = self._ids(env_ids)
         if ids.numel() == 0:
             return
@@ -337,19 +371,33 @@ class MujocoWarpBackend:
         keep = self.sensordata.clone()
         with self._stream():
             self._mjw.forward(self._m, self._d)
+        # the other worlds keep their acceleration-stage sensors of the last step, as on rollout
         reset = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         reset[ids] = True
         self.sensordata.copy_(torch.where(reset[:, None], self.sensordata, keep))
 
+    def _kinematic_sensors(self) -> None:
+        """Position- and velocity-stage sensors of every world for its current state."""
+        mjw, m, d = self._mjw, self._m, self._d
+        mjw.kinematics(m, d)
+        mjw.com_pos(m, d)
+        mjw.sensor_pos(m, d)
+        mjw.com_vel(m, d)
+        mjw.sensor_vel(m, d)
+
     def add_velocity(self, env_ids, dqvel) -> None:
-        """Add a velocity change (e.g. a push) to instances ``env_ids``."""
-        self.qvel[self._ids(env_ids)] += torch.as_tensor(
-            dqvel, device=self.device, dtype=torch.float32
-        )
+        """Add a velocity change (e.g. a push) to instances ``env_ids``; their sensors see it."""
+        ids = self._ids(env_ids)
+        if ids.numel() == 0:
+            return
+        self.qvel[ids] += torch.as_tensor(dqvel, device=self.device, dtype=torch.float32)
+        with self._stream():
+            self._kinematic_sensors()
 
     def _physics_steps(self) -> None:
         for _ in range(self.decimation):
             self._mjw.step(self._m, self._d)
+        self._kinematic_sensors()  # of the state the steps left
 
     def step(self, ctrl) -> None:
         """Advance all instances ``decimation`` physics steps holding ``ctrl`` (N, nu)."""
