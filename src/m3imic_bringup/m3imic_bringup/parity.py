@@ -290,9 +290,9 @@ def main(argv: list[str] | None = None) -> int:
         "- The reference nodes run outside the lockstep handshake (the sim waits for the policy's command), so "
         "the policy node holds a tick whose period's window has not arrived yet (`lockstep_reference_wait`) "
         "instead of commanding with an older one; the 'reference lag' column is what was left after that hold.",
-        "- (a) reads body poses and velocities from MuJoCo sensors after `mujoco.rollout` (computed at the start "
-        "of the last physics substep), (b) from `mj_kinematics` after the period (`Simulator.body_poses`): up to "
-        "one 5 ms physics step apart.",
+        "- Not a difference: both read body poses, velocities and the IMU at the state the period left, (a) "
+        "from MuJoCo sensors refreshed by a kinematics pass after `mujoco.rollout`, (b) after `mj_forward` "
+        "(`Simulator.refresh`).",
         f"- Not a difference: both clamp q* to the artifact's `commands.target_limits` ({limits}), the policy "
         "node before it commands, the training env before its PD.",
         "",
