@@ -56,6 +56,7 @@ from m3imic_train.models import (
     M3imicCritic,
     MultiModalAutoencoder,
 )
+from m3imic_train.update_threads import ThreadChooser, candidate_threads
 
 
 @dataclass
@@ -140,7 +141,7 @@ class M3imicPPO(PPO):
         ae_max_grad_norm: float = 1.0,
         ae_weights: dict | None = None,
         ae_epochs: int | None = None,
-        update_threads: int = 0,
+        update_threads: int | str = 0,
         ae_mixed_precision: bool = False,
         ae_lr_schedule: str = "follow_ppo",
         **kwargs,
@@ -155,8 +156,14 @@ class M3imicPPO(PPO):
         self.ae_mixed_precision = ae_mixed_precision and bf16_is_fast(self.device)
         #: autoencoder epochs per update (None: as PPO's, the method's setting)
         self.ae_epochs = ae_epochs or self.num_learning_epochs
-        #: torch threads during the update (0: leave as is); rollouts keep the cores for physics
+        #: torch threads during the update (0: leave as is; "auto": the fastest by measurement on a
+        #: CPU learner, update_threads.py); rollouts keep the cores for physics
         self.update_threads = update_threads
+        self.thread_chooser = (
+            ThreadChooser(candidate_threads())
+            if update_threads == "auto" and torch.device(self.device).type == "cpu"
+            else None
+        )
         self.ae = self._raw_actor.autoencoder
         self._raw_critic.attach_autoencoder(self.ae)
         # PPO's optimizer must not own the autoencoder (it gets no PPO gradient, but Adam state would be kept)
@@ -203,17 +210,24 @@ class M3imicPPO(PPO):
         # take the rollout's observations before PPO.update clears the storage
         observations = self.storage.observations.exclude(LATENT_KEY).flatten(0, 1).clone()
         threads = torch.get_num_threads()
-        if self.update_threads:
-            torch.set_num_threads(self.update_threads)
         self.warm_up_learning_rates()
         try:
-            loss_dict = super().update()
-            if self.ae_lr_schedule == "follow_ppo":
-                for g in self.ae_optimizer.param_groups:
-                    g["lr"] = self.learning_rate * self._base_ae_lr / self._base_lr
-            loss_dict.update(self.update_autoencoder(observations))
+            if self.thread_chooser is not None:
+                return self.thread_chooser.run(
+                    lambda: self._update(observations), torch.set_num_threads
+                )
+            if isinstance(self.update_threads, int) and self.update_threads > 0:
+                torch.set_num_threads(self.update_threads)
+            return self._update(observations)
         finally:
             torch.set_num_threads(threads)
+
+    def _update(self, observations: TensorDict) -> dict[str, float]:
+        loss_dict = super().update()
+        if self.ae_lr_schedule == "follow_ppo":
+            for g in self.ae_optimizer.param_groups:
+                g["lr"] = self.learning_rate * self._base_ae_lr / self._base_lr
+        loss_dict.update(self.update_autoencoder(observations))
         return loss_dict
 
     def update_autoencoder(self, observations: TensorDict) -> dict[str, float]:

@@ -42,15 +42,18 @@ class PPOConfig:
     #: learning_rate; "fixed": ae_learning_rate throughout (before `loco_v9`; let the latent drift, algorithm.py)
     ae_lr_schedule: str = "follow_ppo"
     ae_epochs: int = 5  # autoencoder passes over each rollout (method: same as PPO epochs)
-    update_threads: int = (
-        0  # torch threads for the update (0: as torch_threads); >1 only on an idle machine
-    )
+    #: torch threads for the update: "auto" (the fastest of 1, 2, 4, ... cores by the measured update
+    #: time, re-checked every 20 updates: update_threads.py), or a count (0: as torch_threads)
+    update_threads: int | str = "auto"
     warm_start_lr_ramp: int = (
         50  # after --init-from: updates over which the fresh optimizers' rates ramp up
     )
     ae_mixed_precision: bool = True  # bfloat16 autocast for the AE update where bf16 is native (AVX512-BF16/AMX, GPUs): ~2x
 
     def __post_init__(self) -> None:
+        ut = self.update_threads
+        if not (ut == "auto" or (isinstance(ut, int) and not isinstance(ut, bool) and ut >= 0)):
+            raise ValueError(f"ppo.update_threads: {ut!r} is not 'auto' or a count >= 0")
         if self.ae_lr_schedule not in ("follow_ppo", "fixed"):
             raise ValueError(
                 f"ppo.ae_lr_schedule: {self.ae_lr_schedule!r} is not 'follow_ppo' or 'fixed'"
