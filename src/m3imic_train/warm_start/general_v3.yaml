@@ -2,7 +2,7 @@ dataset: data/m3imic_dataset
 split: train
 clips: []
 max_clips: 0
-run_dir: runs/general_v2
+run_dir: runs/general_v3
 iterations: 20000
 save_interval: 10
 keep_last: 10
@@ -13,6 +13,7 @@ torch_threads: 1
 device: cpu
 env:
   num_envs: 512
+  physics_backend: rollout
   nthread: 2
   seed: 0
   episode_length_s: 10.0
@@ -89,6 +90,6 @@ ppo:
   ae_learning_rate: 0.001
   ae_lr_schedule: follow_ppo
   ae_epochs: 1
-  update_threads: 0
+  update_threads: auto
   warm_start_lr_ramp: 50
   ae_mixed_precision: true
