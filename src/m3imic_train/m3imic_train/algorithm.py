@@ -212,7 +212,7 @@ class M3imicPPO(PPO):
         threads = torch.get_num_threads()
         self.warm_up_learning_rates()
         try:
-            if self.thread_chooser is not None:
+            if self.update_threads == "auto" and self.thread_chooser is not None:
                 return self.thread_chooser.run(
                     lambda: self._update(observations), torch.set_num_threads
                 )
