@@ -11,9 +11,10 @@ low-level examples) resends the newest command sealed with its CRC, turns LowSta
   damping LowCmds (kp = 0 on every motor) within its timeout; the E-stop (the human modality's
   run) — the policy's damping reaches every motor as kp = 0 and stays; the robot is never commanded
   a non-finite value.
-* the teleop gantry start through the bridge, hold and delay mode: six real-time processes (sim, bridge, policy,
-  mocap_ee_node, the rig, the test's monitor); the run is judged by ``/sim/status`` and
-  ``/policy/status`` (no ground truth), which leaves the two cores a third of their time free.
+* the teleop gantry start through the bridge, hold and delay mode: six real-time processes (sim,
+  bridge, policy, mocap_ee_node, the rig, the test's monitor); the run is judged by
+  ``/sim/status`` and ``/policy/status`` (no ground truth), which leaves the two cores a third of
+  their time free.
 
 The test's own LowCmd reader takes the bytes (``raw=True``) as the sim does: 500 rclpy message
 objects a second would cost it a sixth of a core. Every process spins on rclpy's EventsExecutor
@@ -71,9 +72,7 @@ def test_bridge_path_tracks_in_real_time(modality, ros_graph, start_node, tmp_pa
         assert len(t) > 100, f"{len(t)} LowCmds in the last second and a half"
         rate = (len(t) - 1) / (t[-1] - t[0])
         assert rate > 100.0, f"LowCmd at {rate:.0f} Hz (command_rate 500)"
-        for _, rec in lowcmds[-50:]:
-            assert ll.crc_ok(rec)
-            assert np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
+        _assert_sealed_and_finite(lowcmds[-50:])
         if modality == "robot":
             _kill_policy_expect_damping(run, lowcmds)
         elif modality == "human":
@@ -86,27 +85,34 @@ def _damping(rec: np.ndarray) -> bool:
     return bool(np.all(rec["motor_cmd"]["kp"][: robot.NUM_JOINTS] == 0.0))
 
 
+def _assert_sealed_and_finite(lowcmds: list[tuple[float, np.ndarray]]) -> None:
+    for _, rec in lowcmds:
+        assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
+
+
+def _first_damping(run: StackRun, lowcmds: list, since: int, after_what: str) -> int:
+    """Index of the first damping LowCmd from ``since`` on, spinning up to 10 s for it."""
+    assert run.spin_until(lambda: any(_damping(r) for _, r in lowcmds[since:]), 10.0), (
+        f"no damping LowCmd after {after_what}"
+    )
+    return next(i for i, (_, r) in enumerate(lowcmds[since:], since) if _damping(r))
+
+
 def _estop_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.ndarray]]) -> None:
     """The E-stop on the latched topic: the policy commands DAMPING, the bridge forwards kp = 0
     to every motor and keeps it so, sealed and finite."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Bool
 
-    latched = QoSProfile(
-        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-    )
-    pub = run.monitor.node.create_publisher(Bool, "/policy/estop", latched)
+    from m3imic_controller.node import LATCHED  # the QoS the policy node takes the E-stop with
+
+    pub = run.monitor.node.create_publisher(Bool, "/policy/estop", LATCHED)
     n0 = len(lowcmds)
     pub.publish(Bool(data=True))
-    assert run.spin_until(lambda: any(_damping(r) for _, r in lowcmds[n0:]), 10.0), (
-        "no damping LowCmd after the E-stop"
-    )
-    first = next(i for i, (_, r) in enumerate(lowcmds[n0:], n0) if _damping(r))
+    first = _first_damping(run, lowcmds, n0, "the E-stop")
     run.spin_for(0.5)
     after = lowcmds[first:]
     assert len(after) > 50 and all(_damping(r) for _, r in after), "damping must hold"
-    for _, rec in after:
-        assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
+    _assert_sealed_and_finite(after)
     assert run.monitor.policy_status.state == "DAMPING", run.monitor.policy_status.message
 
 
@@ -117,14 +123,10 @@ def _kill_policy_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.nda
     t_kill = time.monotonic()
     run.procs["policy_node"].proc.kill()
 
-    assert run.spin_until(lambda: any(_damping(r) for _, r in lowcmds[n0:]), 10.0), (
-        "no damping LowCmd after the policy was killed"
-    )
-    t_damp = next(s for s, r in lowcmds[n0:] if _damping(r))
+    t_damp = lowcmds[_first_damping(run, lowcmds, n0, "the policy was killed")][0]
     print(f"damping LowCmd {1000 * (t_damp - t_kill):.0f} ms after the kill")
     assert t_damp - t_kill < 2.0
-    for _, rec in lowcmds[n0:]:
-        assert ll.crc_ok(rec) and np.all(np.isfinite(rec["motor_cmd"]["q"][: robot.NUM_JOINTS]))
+    _assert_sealed_and_finite(lowcmds[n0:])
 
 
 @pytest.mark.parametrize("live_mode", ["hold", "delay"])

@@ -95,10 +95,10 @@ def _readme_pub(path: Path, topic: str) -> dict:
 def test_faults_reference_restart_flood_readme_examples_estop_policy_stop(
     ros_graph, start_node, tmp_path
 ):
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Bool
     from std_srvs.srv import Trigger
 
+    from m3imic_controller.node import LATCHED
     from m3imic_msgs.msg import EndEffectorReference, JointCommand, RobotJointFrame, RobotReference
 
     # the walk clip's right shoulder yaw stays ~0.65 rad from the default pose, beyond the node's default
@@ -119,10 +119,7 @@ def test_faults_reference_restart_flood_readme_examples_estop_policy_stop(
     )  # a deep backlog loses nothing
     pub_ref = node.create_publisher(RobotReference, "/reference/robot", 10)
     pub_ee = node.create_publisher(EndEffectorReference, "/reference/ee", 10)
-    latched = QoSProfile(
-        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
-    )
-    pub_estop = node.create_publisher(Bool, "/policy/estop", latched)
+    pub_estop = node.create_publisher(Bool, "/policy/estop", LATCHED)  # the policy node's QoS
     pub_cmd = node.create_publisher(JointCommand, "/joint_command", 10)
     cli_enable = node.create_client(Trigger, "/policy/enable")
 
