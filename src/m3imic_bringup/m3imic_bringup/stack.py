@@ -27,7 +27,7 @@ clip frame 1 (frame 0 is the lockstep sim's idle advance before the first
 command).
 
 The processes are started through a ``launch(package, executable,
-parameters=..., node_name=..., [prefix=...])`` callable returning an object with
+parameters=..., node_name=..., prefix=...)`` callable returning an object with
 ``alive()``, ``stop()`` and ``log_text()``: :class:`NodeProcess` here for
 the demo, the ``start_node`` fixture of the repository's ``conftest.py`` in tests (its
 own ROS domain per test).
@@ -272,8 +272,7 @@ class StackRun:
         """Start ``specs[name]``; ``prefix`` wraps it (``("nice", "-n", "10")``)."""
         pkg, exe, params = self.specs[name]
         self._stopped.discard(name)
-        kw = {"prefix": prefix} if prefix else {}
-        self.procs[name] = self.launch(pkg, exe, parameters=params, node_name=name, **kw)
+        self.procs[name] = self.launch(pkg, exe, parameters=params, node_name=name, prefix=prefix)
         return self.procs[name]
 
     def stop_node(self, name: str) -> int:
