@@ -57,6 +57,7 @@ def training_env_run(
     cfg = EnvConfig().evaluation()
     cfg.num_envs, cfg.nthread, cfg.seed = 1, 1, 0
     cfg.target_limits = artifact.target_limits(meta)  # the node clamps to the same range
+    cfg.reference_root_motion = layout.reference_root_motion_of(meta)
     cfg.episode_length_s = clip.duration + 1.0
     env = M3imicEnv(cfg, lib)
     try:

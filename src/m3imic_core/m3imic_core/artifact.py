@@ -52,9 +52,13 @@ class ArtifactError(RuntimeError):
     """The policy file cannot be used; the message says why."""
 
 
-def expected_metadata() -> dict[str, Any]:
-    """What a compatible artifact must declare (robot facts + layout)."""
-    return {"robot": robot.robot_facts(), "layout": layout.layout_metadata()}
+def expected_metadata(reference_root_motion: bool = False) -> dict[str, Any]:
+    """What a compatible artifact must declare (robot facts + layout, of the method's observations
+    or with the reference root motion)."""
+    return {
+        "robot": robot.robot_facts(),
+        "layout": layout.layout_metadata(reference_root_motion),
+    }
 
 
 def _diff(expected: Any, actual: Any, path: str, out: list[str], rtol: float = 1e-4) -> None:
@@ -90,7 +94,7 @@ def _diff(expected: Any, actual: Any, path: str, out: list[str], rtol: float = 1
 def fact_differences(meta: dict[str, Any]) -> list[str]:
     """One line per robot fact or layout entry in which ``meta`` differs from this stack (any format)."""
     problems: list[str] = []
-    for key, exp in expected_metadata().items():
+    for key, exp in expected_metadata(layout.reference_root_motion_of(meta)).items():
         _diff(exp, meta.get(key), key, problems)
     return problems
 
@@ -164,6 +168,7 @@ def save_artifact(
     provenance: dict[str, Any],
     normalizer_eps: float,
     target_limits: str = "soft",
+    reference_root_motion: bool = False,
 ) -> dict[str, Any]:
     """Write ``weights`` (a DeployedPolicy state dict as float32 arrays) with full metadata, atomically.
 
@@ -177,10 +182,13 @@ def save_artifact(
     if target_limits not in robot.TARGET_LIMITS:
         raise ValueError(f"target_limits {target_limits!r}: one of {sorted(robot.TARGET_LIMITS)}")
     arrays = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()}
-    NumpyPolicy.from_weights(arrays, normalizer_eps)  # raises LayoutError naming what is wrong
+    # raises LayoutError naming what is wrong
+    NumpyPolicy.from_weights(
+        arrays, normalizer_eps, layout.proprioception_dim(reference_root_motion)
+    )
     meta = {
         "artifact_version": ARTIFACT_VERSION,
-        **expected_metadata(),
+        **expected_metadata(reference_root_motion),
         "interface": {"methods": list(KNOWN_METHODS)},
         "network": {"normalizer_eps": float(normalizer_eps)},
         "commands": {"target_limits": target_limits},
@@ -303,14 +311,15 @@ def load_artifact(path: str | os.PathLike, sha256_pin: str = "", backend: str = 
 
     weights, meta = load_weights(path, sha256_pin)
     eps = meta["network"]["normalizer_eps"]  # checked by load_weights
+    dim = layout.proprioception_dim(layout.reference_root_motion_of(meta))
     try:
         if backend == "numpy":
-            return NumpyPolicy.from_weights(weights, eps), meta
+            return NumpyPolicy.from_weights(weights, eps, dim), meta
         if backend != "torch":
             raise ValueError(f"backend {backend!r}: 'torch' or 'numpy'")
         from m3imic_core.torch_policy import TorchPolicy
 
-        return TorchPolicy.from_weights(weights, eps), meta
+        return TorchPolicy.from_weights(weights, eps, dim), meta
     except LayoutError as e:
         raise ArtifactError(f"{path}: {e}") from None
 

@@ -17,6 +17,15 @@ Actor input: [z (64) || proprioception (96)]; the full actor observation
 (all three windows + proprioception) is 2096 values. Critic: [z || 231
 privileged]. The term tables below are the single source for names, sizes
 and order; tests and the exported metadata are generated from them.
+
+Option beyond the method, ``reference_root_motion``: the actor's proprioception
+gains one term, the reference root's own motion over the window (per frame its
+linear velocity in its own pelvis frame and its world yaw rate, 4 x 10 = 40
+values; 136 in all). The method's encoders see joints, pelvis-frame end effectors
+and a root-less SMPL-X pose, so nothing the actor sees says how fast the reference
+travels; this term does, for every modality alike. An artifact records which
+layout it was trained with (``reference_root_motion`` in its metadata) and the
+policy node builds that one.
 """
 
 from __future__ import annotations
@@ -101,6 +110,21 @@ PROPRIOCEPTION_TERMS: tuple[tuple[str, int], ...] = (
 )
 PROPRIOCEPTION_DIM = sum(s for _, s in PROPRIOCEPTION_TERMS)
 
+#: per window frame: reference root linear velocity in its own pelvis frame (m/s, 3), world yaw rate (rad/s)
+ROOT_MOTION_FRAME_DIM = 4
+#: the optional proprioception term (``reference_root_motion``), appended after the method's
+ROOT_MOTION_TERM = ("reference_root_motion", HORIZON * ROOT_MOTION_FRAME_DIM)
+
+
+def proprioception_terms(reference_root_motion: bool = False) -> tuple[tuple[str, int], ...]:
+    """The actor's proprioception terms: the method's, plus the reference root motion if chosen."""
+    return PROPRIOCEPTION_TERMS + ((ROOT_MOTION_TERM,) if reference_root_motion else ())
+
+
+def proprioception_dim(reference_root_motion: bool = False) -> int:
+    return sum(s for _, s in proprioception_terms(reference_root_motion))
+
+
 #: (name, size) in order — privileged critic observation, 231 values
 PRIVILEGED_TERMS: tuple[tuple[str, int], ...] = (
     ("anchor_position_error_b", 3),  # ref anchor pos - robot anchor pos, robot frame, m
@@ -125,6 +149,8 @@ PROPRIOCEPTION_NOISE = {
     "joint_position_rel": 0.01,
     "joint_velocity": 0.5,
     "last_action": 0.0,
+    # a live source differences noisy poses; BeyondMimic's base-velocity noise is +/-0.5 m/s
+    "reference_root_motion": 0.1,
 }
 
 
@@ -136,9 +162,13 @@ def term_slices(terms: tuple[tuple[str, int], ...]) -> dict[str, slice]:
     return out
 
 
-def layout_metadata() -> dict:
-    """The layout as plain data, stored in and checked against exported policies."""
-    return {
+def layout_metadata(reference_root_motion: bool = False) -> dict:
+    """The layout as plain data, stored in and checked against exported policies.
+
+    ``reference_root_motion`` appears only when chosen, so artifacts of the method's layout (all
+    those written before the option existed) read the same as before.
+    """
+    meta = {
         "horizon": HORIZON,
         "delta": DELTA,
         "window_offsets": list(WINDOW_OFFSETS),
@@ -148,7 +178,16 @@ def layout_metadata() -> dict:
         "modalities": list(MODALITIES),
         "frame_dims": dict(FRAME_DIMS),
         "window_dims": dict(WINDOW_DIMS),
-        "proprioception_terms": [list(t) for t in PROPRIOCEPTION_TERMS],
+        "proprioception_terms": [list(t) for t in proprioception_terms(reference_root_motion)],
         "smplx_body_joints": list(SMPLX_BODY_JOINTS),
         "end_effector_bodies": list(robot.END_EFFECTOR_BODIES),
     }
+    if reference_root_motion:
+        meta["reference_root_motion"] = True
+    return meta
+
+
+def reference_root_motion_of(meta: dict) -> bool:
+    """Whether an artifact's metadata (the whole of it) declares the root-motion layout."""
+    lay = meta.get("layout")
+    return isinstance(lay, dict) and lay.get("reference_root_motion") is True

@@ -66,9 +66,14 @@ def _mlp(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarr
     return x
 
 
-def parse_weights(weights: dict[str, np.ndarray], normalizer_eps: float):
+def parse_weights(
+    weights: dict[str, np.ndarray],
+    normalizer_eps: float,
+    proprio_dim: int = layout.PROPRIOCEPTION_DIM,
+):
     """``(encoders, actor, mean, std + eps)`` of a ``DeployedPolicy`` state dict, float32 copies, checked
-    against the observation layout; :class:`LayoutError` names the first thing that does not fit."""
+    against the observation layout (``proprio_dim``: the artifact's, :func:`layout.proprioception_dim`);
+    :class:`LayoutError` names the first thing that does not fit."""
     unknown = sorted(
         k
         for k in weights
@@ -91,18 +96,18 @@ def parse_weights(weights: dict[str, np.ndarray], normalizer_eps: float):
         raise LayoutError(
             "normalizer._std (+ eps) must be positive and as long as normalizer._mean"
         )
-    _check_sizes(encoders, actor, mean)
+    _check_sizes(encoders, actor, mean, proprio_dim)
     return encoders, actor, mean, std_eps
 
 
-def _check_sizes(encoders, actor, mean) -> None:
+def _check_sizes(encoders, actor, mean, proprio_dim: int) -> None:
     for m, enc in zip(layout.MODALITIES, encoders):
         if enc[0][0].shape[1] != layout.WINDOW_DIMS[m] or enc[-1][0].shape[0] != layout.LATENT_DIM:
             raise LayoutError(
                 f"encoder of {m!r} maps {enc[0][0].shape[1]} -> {enc[-1][0].shape[0]}, "
                 f"expected {layout.WINDOW_DIMS[m]} -> {layout.LATENT_DIM}"
             )
-    n_in = layout.LATENT_DIM + layout.PROPRIOCEPTION_DIM
+    n_in = layout.LATENT_DIM + proprio_dim
     if actor[-1][0].shape[0] != robot.NUM_JOINTS:
         raise LayoutError(
             f"actor gives {actor[-1][0].shape[0]} actions, expected {robot.NUM_JOINTS}"
@@ -128,11 +133,17 @@ class NumpyPolicy:
         self.inv_std = (1.0 / std_eps).astype(
             np.float32
         )  # a product per tick instead of a quotient
+        self.proprio_dim = int(mean.shape[0]) - layout.LATENT_DIM
 
     @classmethod
-    def from_weights(cls, weights: dict[str, np.ndarray], normalizer_eps: float) -> NumpyPolicy:
+    def from_weights(
+        cls,
+        weights: dict[str, np.ndarray],
+        normalizer_eps: float,
+        proprio_dim: int = layout.PROPRIOCEPTION_DIM,
+    ) -> NumpyPolicy:
         """The twin of a ``DeployedPolicy`` state dict; :class:`LayoutError` if it is not one."""
-        return cls(*parse_weights(weights, normalizer_eps))
+        return cls(*parse_weights(weights, normalizer_eps, proprio_dim))
 
     def encode(self, window: np.ndarray, modality: int) -> np.ndarray:
         if not 0 <= modality < len(self.encoders):

@@ -68,6 +68,31 @@ def ee_window(ee_pos_r: torch.Tensor, ee_quat_r: torch.Tensor) -> torch.Tensor:
     return ee_frame(ee_pos_r, ee_quat_r).reshape(ee_pos_r.shape[0], -1)
 
 
+# ------------------------------------------------------ reference root motion
+def root_motion_frame(
+    root_quat_w: torch.Tensor, lin_vel_w: torch.Tensor, ang_vel_w: torch.Tensor
+) -> torch.Tensor:
+    """(..., 4), (..., 3), (..., 3) reference root -> (..., 4): linear velocity in its own pelvis
+    frame, then the world yaw rate. Invariant to where the reference stands and which way it faces,
+    so a clip, an AMASS file and a live rig give the same numbers for the same motion."""
+    return torch.cat([tr.quat_apply_inverse(root_quat_w, lin_vel_w), ang_vel_w[..., 2:3]], dim=-1)
+
+
+def root_motion_window(
+    root_quat_w: torch.Tensor, lin_vel_w: torch.Tensor, ang_vel_w: torch.Tensor
+) -> torch.Tensor:
+    """(B, H, 4/3/3) -> (B, 40): :func:`root_motion_frame` of every window frame, frame-major."""
+    return root_motion_frame(root_quat_w, lin_vel_w, ang_vel_w).reshape(root_quat_w.shape[0], -1)
+
+
+def root_motion_window_numpy(
+    root_quat_w: np.ndarray, lin_vel_w: np.ndarray, ang_vel_w: np.ndarray
+) -> np.ndarray:
+    """:func:`root_motion_window` for one window (H, 4/3/3) in NumPy (float64) -> (40,)."""
+    v_b = npr.quat_apply_inverse(root_quat_w, lin_vel_w)
+    return np.concatenate([v_b, ang_vel_w[:, 2:3]], axis=-1).reshape(-1)
+
+
 # ------------------------------------------------------------ proprioception
 def orientation_error_6d(robot_quat_w: torch.Tensor, ref_quat_w: torch.Tensor) -> torch.Tensor:
     """6D of R_robot^-1 R_ref."""
@@ -128,11 +153,13 @@ def proprioception_numpy(
     return out
 
 
-def proprioception_noise_scale(dtype=torch.float32) -> torch.Tensor:
-    """(96,) half-widths of the uniform observation noise, per element."""
+def proprioception_noise_scale(
+    dtype=torch.float32, reference_root_motion: bool = False
+) -> torch.Tensor:
+    """(96,) (136 with the reference root motion) half-widths of the uniform observation noise."""
     parts = [
         torch.full((size,), layout.PROPRIOCEPTION_NOISE[name], dtype=dtype)
-        for name, size in layout.PROPRIOCEPTION_TERMS
+        for name, size in layout.proprioception_terms(reference_root_motion)
     ]
     return torch.cat(parts)
 

@@ -60,7 +60,8 @@ def build_models(
     weights: dict[str, np.ndarray], normalizer_eps: float, metadata: dict
 ) -> dict[str, onnx.ModelProto]:
     """The four graphs of a DeployedPolicy state dict (see the module docstring), by name."""
-    encoders, actor, mean, std_eps = parse_weights(weights, normalizer_eps)
+    proprio_dim = layout.proprioception_dim(layout.reference_root_motion_of(metadata))
+    encoders, actor, mean, std_eps = parse_weights(weights, normalizer_eps, proprio_dim)
     models = {}
     for m, enc in zip(layout.MODALITIES, encoders):
         nodes, inits = [], []
@@ -87,7 +88,7 @@ def build_models(
     nodes.append(helper.make_node("Identity", [x], ["action"]))
     models["actor"] = _model(
         "actor",
-        [("latent", layout.LATENT_DIM), ("proprio", layout.PROPRIOCEPTION_DIM)],
+        [("latent", layout.LATENT_DIM), ("proprio", proprio_dim)],
         ("action", robot.NUM_JOINTS),
         nodes,
         inits,
@@ -130,6 +131,7 @@ class OnnxPolicy:
         self._actor = ort.InferenceSession(
             models["actor"], opts, providers=["CPUExecutionProvider"]
         )
+        self.proprio_dim = int(self._actor.get_inputs()[1].shape[1])
 
     @classmethod
     def from_weights(

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from m3imic_core import layout
 from m3imic_core.numpy_policy import ENCODERS, parse_weights
 
 
@@ -37,13 +38,19 @@ class TorchPolicy(nn.Module):
         self.mlp = _sequential(actor)
         self.register_buffer("mean", torch.from_numpy(mean.copy()))
         self.register_buffer("inv_std", torch.from_numpy((1.0 / std_eps).astype(np.float32)))
+        self.proprio_dim = int(mean.shape[0]) - layout.LATENT_DIM
         self.requires_grad_(False)
         self.eval()
 
     @classmethod
-    def from_weights(cls, weights: dict[str, np.ndarray], normalizer_eps: float) -> TorchPolicy:
+    def from_weights(
+        cls,
+        weights: dict[str, np.ndarray],
+        normalizer_eps: float,
+        proprio_dim: int = layout.PROPRIOCEPTION_DIM,
+    ) -> TorchPolicy:
         """Raises :class:`m3imic_core.numpy_policy.LayoutError` if ``weights`` is not a DeployedPolicy's."""
-        return cls(*parse_weights(weights, normalizer_eps))
+        return cls(*parse_weights(weights, normalizer_eps, proprio_dim))
 
     def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
         if not 0 <= modality < len(ENCODERS):

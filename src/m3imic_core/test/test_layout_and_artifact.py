@@ -63,10 +63,15 @@ def test_to_root_frame_inverts_root_pose():
     np.testing.assert_allclose(quat.numpy(), [[[1, 0, 0, 0]]], atol=1e-12)
 
 
-def _weights(hidden: int = 8, robot_in: int = layout.WINDOW_DIMS["robot"], seed: int = 0) -> dict:
+def _weights(
+    hidden: int = 8,
+    robot_in: int = layout.WINDOW_DIMS["robot"],
+    seed: int = 0,
+    proprio_dim: int = layout.PROPRIOCEPTION_DIM,
+) -> dict:
     """A small DeployedPolicy state dict (the layout, not the size, is under test)."""
     g = np.random.default_rng(seed)
-    z, n_in = layout.LATENT_DIM, layout.LATENT_DIM + layout.PROPRIOCEPTION_DIM
+    z, n_in = layout.LATENT_DIM, layout.LATENT_DIM + proprio_dim
     w = {}
     for m in layout.MODALITIES:
         d = robot_in if m == "robot" else layout.WINDOW_DIMS[m]
@@ -230,3 +235,50 @@ def test_target_limits_are_recorded_and_checked(tmp_path):
             tmp_path / "x.safetensors", _weights(), {}, 0.01, target_limits="loose"
         )
     assert not (tmp_path / "x.safetensors").exists()
+
+
+def test_the_root_motion_layout_is_declared_and_refused_where_it_does_not_fit(tmp_path):
+    assert layout.proprioception_dim(True) == 96 + 40
+    assert [n for n, _ in layout.proprioception_terms(True)][-1] == "reference_root_motion"
+    # the method's layout reads as it always did: no new key, so older artifacts still validate
+    assert "reference_root_motion" not in layout.layout_metadata()
+    p = tmp_path / "rm.safetensors"
+    meta = artifact.save_artifact(
+        p, _weights(proprio_dim=136), {}, 0.01, reference_root_motion=True
+    )
+    assert layout.reference_root_motion_of(meta)
+    net, meta = artifact.load_artifact(p, backend="numpy")
+    assert net.proprio_dim == 136
+    out = net.act(np.zeros(layout.LATENT_DIM), np.zeros(136))
+    assert out.shape == (1, 29) and np.isfinite(out).all()
+    # weights of the method's size under the root-motion flag (or the reverse) do not build
+    with pytest.raises(LayoutError, match="expected 200"):
+        artifact.save_artifact(
+            tmp_path / "x.safetensors", _weights(), {}, 0.01, reference_root_motion=True
+        )
+    with pytest.raises(LayoutError, match="expected 160"):
+        artifact.save_artifact(tmp_path / "y.safetensors", _weights(proprio_dim=136), {}, 0.01)
+    # an artifact that says root motion but lists the method's terms is refused, naming the field
+    meta["layout"]["proprioception_terms"] = meta["layout"]["proprioception_terms"][:-1]
+    with pytest.raises(artifact.ArtifactError, match="proprioception_terms"):
+        artifact.validate_metadata(meta, "rm")
+
+
+def test_root_motion_is_the_velocity_in_the_pelvis_frame_and_the_yaw_rate():
+    # a reference facing +y (yaw 90 deg) walking along +y at 1 m/s while turning at 0.5 rad/s
+    q = torch.tensor([[[np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]]], dtype=torch.float64)
+    v = torch.tensor([[[0.0, 1.0, 0.0]]], dtype=torch.float64)
+    w = torch.tensor([[[0.1, 0.2, 0.5]]], dtype=torch.float64)
+    got = observations.root_motion_window(q, v, w)
+    np.testing.assert_allclose(got.numpy(), [[1.0, 0.0, 0.0, 0.5]], atol=1e-12)
+    # the node's NumPy twin gives the same numbers on a whole random window
+    g = torch.Generator().manual_seed(0)
+    q = torch.nn.functional.normalize(
+        torch.randn(1, 10, 4, generator=g, dtype=torch.float64), dim=-1
+    )
+    v, w = (torch.randn(1, 10, 3, generator=g, dtype=torch.float64) for _ in range(2))
+    np.testing.assert_allclose(
+        observations.root_motion_window_numpy(q[0].numpy(), v[0].numpy(), w[0].numpy()),
+        observations.root_motion_window(q, v, w)[0].numpy(),
+        atol=1e-12,
+    )

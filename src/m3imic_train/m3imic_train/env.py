@@ -9,7 +9,8 @@ are built with :mod:`m3imic_core.observations`, the code the policy node
 runs, and returned as an rsl-rl ``TensorDict`` with the groups
 
 * ``ref_robot`` (290), ``ref_human`` (1260), ``ref_ee`` (450): reference windows
-* ``proprio`` (96): actor proprioception (with observation noise in training)
+* ``proprio`` (96): actor proprioception (with observation noise in training); 136 with
+  ``reference_root_motion``, the reference root's motion over the window appended
 * ``privileged`` (231): the critic's privileged state
 """
 
@@ -104,7 +105,9 @@ class M3imicEnv:
         self.joint_lo, self.joint_hi = (
             torch.as_tensor(robot.JOINT_LIMITS[:, i], **f32) for i in (0, 1)
         )
-        self.noise_scale = obs.proprioception_noise_scale().to(dev)
+        self.noise_scale = obs.proprioception_noise_scale(
+            reference_root_motion=cfg.reference_root_motion
+        ).to(dev)
         self.curriculum = FailureCurriculum(motions.num_segments, cfg.curriculum, device=dev)
         # per-env episode state
         long = dict(dtype=torch.long, device=dev)
@@ -296,6 +299,9 @@ class M3imicEnv:
         proprio = obs.proprioception(
             root_quat, ref_root_quat, rb["gyro"], q_rel, rb["joint_vel"], self.action
         )
+        w = self.motions.windows(self.clip, self.t)
+        if self.cfg.reference_root_motion:
+            proprio = torch.cat([proprio, w["root_motion"]], dim=-1)
         if self.cfg.observation_noise:
             proprio = proprio + self._uniform(proprio.shape, 1.0) * self.noise_scale
         lin_b = tr.quat_apply_inverse(root_quat, rb["body_lin_vel"][:, terms.ANCHOR])
@@ -313,7 +319,6 @@ class M3imicEnv:
             rb["joint_vel"],
             self.action,
         )
-        w = self.motions.windows(self.clip, self.t)
         return TensorDict(
             {
                 "ref_robot": w["robot"],

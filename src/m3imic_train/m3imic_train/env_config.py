@@ -65,6 +65,9 @@ class EnvConfig:
     #: to which range (``robot.TARGET_LIMITS``): "soft" (90 % of the joint range: caps the torque
     #: toward a limit) or "hard"; the artifact records it and the policy node clamps to the same
     target_limits: str = "soft"
+    #: the actor's proprioception carries the reference root's motion over the window (the option
+    #: beyond the method, ``m3imic_core.layout``); the artifact records it and the node builds it
+    reference_root_motion: bool = False
     reset_noise: ResetNoise = field(default_factory=ResetNoise)
     pushes: PushConfig = field(default_factory=PushConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)

@@ -298,6 +298,7 @@ def evaluate(
             cfg.target_limits = artifact.target_limits(
                 meta
             )  # the clamp the policy was trained with
+            cfg.reference_root_motion = layout.reference_root_motion_of(meta)  # its observations
             if success == "paper":  # the 45 deg criterion alone
                 cfg.terminations = terms.TerminationConfig(
                     anchor_height=math.inf,

@@ -31,14 +31,14 @@ from m3imic_train.config import NETWORK_SIZES, TrainConfig
 from m3imic_train.models import DeployedPolicy, M3imicActor, actor_key
 
 
-def dummy_observations(batch: int = 1) -> TensorDict:
+def dummy_observations(batch: int = 1, reference_root_motion: bool = False) -> TensorDict:
     """Zero observations with the training groups' sizes (to build networks)."""
     return TensorDict(
         {
             "ref_robot": torch.zeros(batch, layout.WINDOW_DIMS["robot"]),
             "ref_human": torch.zeros(batch, layout.WINDOW_DIMS["human"]),
             "ref_ee": torch.zeros(batch, layout.WINDOW_DIMS["ee"]),
-            "proprio": torch.zeros(batch, layout.PROPRIOCEPTION_DIM),
+            "proprio": torch.zeros(batch, layout.proprioception_dim(reference_root_motion)),
             "privileged": torch.zeros(batch, layout.PRIVILEGED_DIM),
         },
         batch_size=[batch],
@@ -120,7 +120,7 @@ def actor_from_checkpoint(
     cfg = TrainConfig.from_dict((ckpt.get("infos") or {}).get("config", {}))
     sizes = NETWORK_SIZES[cfg.network]
     actor = M3imicActor(
-        dummy_observations(),
+        dummy_observations(reference_root_motion=cfg.env.reference_root_motion),
         {"actor": ["proprio"]},
         "actor",
         layout.FRAME_DIMS["robot"],
@@ -202,6 +202,7 @@ def export(
         provenance,
         float(actor.obs_normalizer.eps),
         target_limits=limits,
+        reference_root_motion=cfg.env.reference_root_motion,
     )
 
 

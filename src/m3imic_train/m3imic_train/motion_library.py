@@ -8,6 +8,8 @@ clamp(t, 0, len - 1)``. Per-frame modality features are precomputed:
 * ``robot``: joint positions (29)
 * ``human``: SMPL-X body pose as 6D (21 x 6 = 126)
 * ``ee``: 5 end-effector poses in the clip's root frame (15 + 30 = 45)
+* ``root_motion``: the root's velocity in its pelvis frame and yaw rate (4), the optional
+  proprioception term (``layout.ROOT_MOTION_TERM``)
 
 Segments of 1 s (50 frames) index the curriculum.
 """
@@ -126,6 +128,10 @@ class MotionLibrary:
         self.human_feat = obs.human_window(human_aa.reshape(-1, 1, layout.NUM_SMPLX_JOINTS, 3))
         self.ee_feat = obs.ee_frame(cat("ee_pos"), cat("ee_quat"))
         self.robot_feat = self.joint_pos
+        anchor = robot.TRACKED_BODIES.index(robot.ANCHOR_BODY)
+        self.root_motion_feat = obs.root_motion_frame(
+            self.root_quat, self.body_lin_vel_w[:, anchor], self.body_ang_vel_w[:, anchor]
+        )
         # 1 s segments for the curriculum
         seg_clip, seg_start = [], []
         for c, n in enumerate(lengths):
@@ -191,11 +197,13 @@ class MotionLibrary:
         return self.clip_start[clip][:, None] + local
 
     def windows(self, clip: torch.Tensor, t: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Flattened reference windows of all three modalities, (B, D_m) each."""
+        """Flattened reference windows of all three modalities, (B, D_m) each, and of the root
+        motion, (B, 40)."""
         idx = self.window_index(clip, t)
         B = idx.shape[0]
         return {
             "robot": self.robot_feat[idx].reshape(B, -1),
             "human": self.human_feat[idx].reshape(B, -1),
             "ee": self.ee_feat[idx].reshape(B, -1),
+            "root_motion": self.root_motion_feat[idx].reshape(B, -1),
         }

@@ -32,10 +32,12 @@ import torch
 import yaml
 from rsl_rl.runners import OnPolicyRunner
 
+from m3imic_core import layout
 from m3imic_train.checkpoints import latest_checkpoint, prune_checkpoints, safe_torch_load
 from m3imic_train.config import TrainConfig
 from m3imic_train.env import M3imicEnv
 from m3imic_train.motion_library import DatasetError, MotionLibrary
+from m3imic_train.widen import FIRST_LAYER, widen_actor_inputs, widen_optimizer_state
 
 
 class M3imicRunner(OnPolicyRunner):
@@ -76,6 +78,33 @@ class M3imicRunner(OnPolicyRunner):
             Path(tmp).unlink(missing_ok=True)
         prune_checkpoints(Path(d), self.train_cfg.keep_last, self.train_cfg.keep_every)
 
+    #: (mean, var) of inputs to append to a checkpoint's narrower actor on load (:mod:`.widen`)
+    widen_stats: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def _widened(self, loaded: dict) -> dict:
+        """``loaded`` with its actor, and the optimizer's moments of its first layer, widened to
+        this run's actor inputs (a resume that adds the reference root motion)."""
+        actor = getattr(self.alg, "_raw_actor", self.alg.actor)  # the module the optimizer holds
+        first = actor.state_dict()[FIRST_LAYER]
+        old_in, new_in = loaded["actor_state_dict"][FIRST_LAYER].shape[1], first.shape[1]
+        if old_in == new_in:
+            return loaded
+        mean, var = self.widen_stats
+        out = {
+            **loaded,
+            "actor_state_dict": widen_actor_inputs(loaded["actor_state_dict"], new_in, mean, var),
+        }
+        params = [p for g in self.alg.optimizer.param_groups for p in g["params"]]
+        index = next(i for i, p in enumerate(params) if p is actor.get_parameter(FIRST_LAYER))
+        out["optimizer_state_dict"] = widen_optimizer_state(
+            loaded["optimizer_state_dict"], index, old_in, new_in
+        )
+        print(
+            f"m3imic-train: the checkpoint's actor widened from {old_in} to {new_in} inputs "
+            "(reference root motion; new weights and moments zero)"
+        )
+        return out
+
     def load(
         self,
         path: str,
@@ -83,10 +112,13 @@ class M3imicRunner(OnPolicyRunner):
         strict: bool = True,
         map_location: str | None = None,
     ):
-        # rsl-rl unpickles with weights_only=False: first prove the file is data only (refused otherwise)
-        safe_torch_load(path)
-        # a checkpoint written on one device resumes on another
-        infos = super().load(path, load_cfg, strict, map_location or self.device)
+        # read as data only (rsl-rl's own load unpickles with weights_only=False)
+        loaded = safe_torch_load(path)
+        if self.widen_stats is not None:
+            loaded = self._widened(loaded)
+        if self.alg.load(loaded, load_cfg, strict):
+            self.current_learning_iteration = loaded["iter"]
+        infos = loaded["infos"]
         if infos and "env" in infos:
             self.env.load_state_dict(infos["env"])
             rank = distributed_ranks()[0]
@@ -263,6 +295,27 @@ def read_warm_start(path: str, policy: str | None = None, action_std: float | No
     return warm
 
 
+def root_motion_stats(lib: MotionLibrary, cfg: TrainConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """Mean and variance of the reference-root-motion term over the training motions (with its
+    observation noise): the normaliser's start for the inputs a widened actor gains."""
+    feat = lib.root_motion_feat.double()
+    noise = layout.PROPRIOCEPTION_NOISE[layout.ROOT_MOTION_TERM[0]]
+    var = feat.var(dim=0) + (noise**2 / 3.0 if cfg.env.observation_noise else 0.0)
+    reps = layout.HORIZON  # every window frame has the per-frame statistics
+    return feat.mean(dim=0).repeat(reps).float(), var.repeat(reps).float()
+
+
+def _widen_to(warm: dict, actor: torch.nn.Module, stats: tuple[torch.Tensor, torch.Tensor]) -> dict:
+    """``warm`` with its actor's inputs widened to ``actor``'s (a warm start of the method's
+    observations for a run with the reference root motion)."""
+    state = warm["actor_state_dict"]
+    new_in = actor.state_dict()[FIRST_LAYER].shape[1]
+    if state[FIRST_LAYER].shape[1] == new_in:
+        return warm
+    print("m3imic-train: the warm start's actor widened (reference root motion; new weights zero)")
+    return {**warm, "actor_state_dict": widen_actor_inputs(state, new_in, *stats)}
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         cfg, args = parse_config(argv)
@@ -312,6 +365,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{lib.num_segments} segments, {cfg.env.num_envs} envs -> {run_dir}"
     )
     runner = M3imicRunner(env, cfg, str(run_dir))
+    if cfg.env.reference_root_motion:
+        runner.widen_stats = root_motion_stats(lib, cfg)
     if ckpt is not None:
         try:
             runner.load(str(ckpt))
@@ -322,6 +377,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"m3imic-train: resumed from {ckpt} at iteration {runner.current_learning_iteration}")
     elif warm is not None:
         try:
+            if cfg.env.reference_root_motion:
+                warm = _widen_to(warm, runner.alg.actor, root_motion_stats(lib, cfg))
             runner.alg.load(warm, {"actor": True, "critic": True}, strict=True)
         except (KeyError, RuntimeError) as e:
             env.close()

@@ -8,6 +8,7 @@ import torch
 from training_fixtures import make_tiny_dataset
 
 from m3imic_core import layout, robot
+from m3imic_core import observations as obs
 from m3imic_train import terms
 from m3imic_train.curriculum import CurriculumConfig, FailureCurriculum
 from m3imic_train.env import M3imicEnv
@@ -49,6 +50,27 @@ def test_observation_groups_match_the_method(env):
         "body_positions_b",
     ]
     assert all(torch.isfinite(v).all() for v in o.values())
+
+
+def test_the_root_motion_option_appends_the_reference_root_velocity_window(dataset):
+    lib = MotionLibrary.from_folder(dataset, split=None)
+    cfg = EnvConfig(num_envs=4, seed=3, reference_root_motion=True, observation_noise=False)
+    e = M3imicEnv(cfg, lib)
+    try:
+        o = e.get_observations()
+        assert o["proprio"].shape == (4, layout.proprioception_dim(True)) == (4, 136)
+        idx = lib.window_index(e.clip, e.t)
+        anchor = robot.TRACKED_BODIES.index(robot.ANCHOR_BODY)
+        want = obs.root_motion_window(
+            lib.root_quat[idx], lib.body_lin_vel_w[idx, anchor], lib.body_ang_vel_w[idx, anchor]
+        )
+        torch.testing.assert_close(o["proprio"][:, 96:], want)
+        # the reference's speed, seen by the actor: |v| of frame 0 equals the clip's pelvis speed
+        torch.testing.assert_close(
+            o["proprio"][:, 96:99].norm(dim=-1), lib.body_lin_vel_w[idx[:, 0], anchor].norm(dim=-1)
+        )
+    finally:
+        e.close()
 
 
 def test_reference_window_is_the_clip_at_offsets(env):
