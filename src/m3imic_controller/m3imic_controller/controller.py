@@ -149,7 +149,9 @@ class PolicyController:
             SMConfig(self.cfg.ramp_duration, self.cfg.max_invalid_streak, self.cfg.auto_enable), now
         )
         self.safety = safety or SafetyMonitor(self.cfg.safety)
-        self.obs = ObservationBuilder(traced_observations)
+        self.obs = ObservationBuilder(
+            traced_observations, reference_root_motion=runner.reference_root_motion
+        )
         self._mapper = JointStateMapper()
         self._joints: tuple[np.ndarray, np.ndarray, float] | None = None
         self._imu: tuple[np.ndarray, np.ndarray, float] | None = None
@@ -360,7 +362,7 @@ class PolicyController:
                 st,
                 ref,
                 self.last_action,
-                self.obs.proprioception(st, ref.root_quat[0], self.last_action),
+                self.obs.actor_proprioception(st, ref, self.last_action),
             )
         return m[3]
 

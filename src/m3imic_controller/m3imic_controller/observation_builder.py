@@ -93,8 +93,16 @@ class ObservationBuilder:
     reference, always come from the torch functions.
     """
 
-    def __init__(self, traced: bool = True, numpy_proprioception: bool = True) -> None:
+    def __init__(
+        self,
+        traced: bool = True,
+        numpy_proprioception: bool = True,
+        reference_root_motion: bool = False,
+    ) -> None:
         self._cache: dict[str, tuple[ReferenceWindow, torch.Tensor]] = {}
+        #: append the reference root motion to the proprioception (the artifact's layout says)
+        self.reference_root_motion = bool(reference_root_motion)
+        self._motion_cache: tuple[ReferenceWindow, np.ndarray] | None = None
         self._f = _Traced() if traced else obs
         self.numpy_proprioception = numpy_proprioception
         # The proprioception's six inputs as (1, n) float32 arrays written in place every tick, and
@@ -150,8 +158,32 @@ class ObservationBuilder:
         with torch.no_grad():
             return self._f.proprioception(*self._buf_t)
 
+    def root_motion(self, ref: ReferenceWindow) -> np.ndarray:
+        """(40,) the reference root motion of a window (``observations.root_motion_window_numpy``,
+        as training builds it from its clips), once per reference; zeros where the message carried no
+        velocity."""
+        hit = self._motion_cache
+        if hit is None or hit[0] is not ref:
+            n = ref.root_quat.shape[0]
+            lin = ref.root_lin_vel if ref.root_lin_vel is not None else np.zeros((n, 3))
+            ang = ref.root_ang_vel if ref.root_ang_vel is not None else np.zeros((n, 3))
+            hit = self._motion_cache = (
+                ref,
+                obs.root_motion_window_numpy(ref.root_quat, lin, ang),
+            )
+        return hit[1]
+
+    def actor_proprioception(
+        self, state: RobotState, ref: ReferenceWindow, last_action: np.ndarray
+    ) -> torch.Tensor:
+        """(1, 96), or (1, 136) with the reference root motion appended: the actor's ``proprio``."""
+        p = self.proprioception(state, ref.root_quat[0], last_action)
+        if not self.reference_root_motion:
+            return p
+        return torch.cat([p, _t(self.root_motion(ref))[None]], dim=-1)
+
     def build(
         self, state: RobotState, ref: ReferenceWindow, last_action: np.ndarray
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """(window (1, D), proprio (1, 96)) for the policy's ``forward``."""
-        return self.window(ref), self.proprioception(state, ref.root_quat[0], last_action)
+        """(window (1, D), proprio (1, 96 or 136)) for the policy's ``forward``."""
+        return self.window(ref), self.actor_proprioception(state, ref, last_action)

@@ -98,6 +98,9 @@ class PolicyRunner:
         self.kd = _frozen(r["kd"])
         # the range training clamped targets to (soft limits unless the artifact says otherwise)
         self.target_limits = artifact.target_limits(metadata)
+        #: the policy was trained with the reference root motion in its proprioception (136 values)
+        self.reference_root_motion = layout.reference_root_motion_of(metadata)
+        self.proprio_dim = layout.proprioception_dim(self.reference_root_motion)
         lim = np.asarray(robot.TARGET_LIMITS[self.target_limits], dtype=np.float64)
         self.q_min, self.q_max = _frozen(lim[:, 0]), _frozen(lim[:, 1])
         self._zero = _frozen(np.zeros(robot.NUM_JOINTS))
@@ -131,8 +134,9 @@ class PolicyRunner:
             threadpool_limits(limits=num_threads, user_api="blas")
         weights, meta = artifact.load_weights(path, sha256_pin=sha256)
         eps = meta["network"]["normalizer_eps"]  # validated by load_weights
+        dim = layout.proprioception_dim(layout.reference_root_motion_of(meta))
         try:
-            net = TorchPolicy.from_weights(weights, eps)
+            net = TorchPolicy.from_weights(weights, eps, dim)
         except LayoutError as e:
             raise artifact.ArtifactError(f"{path}: {e}") from None
         runner = cls(net, meta, str(path), use_act=use_act)
@@ -140,7 +144,7 @@ class PolicyRunner:
         note = "backend torch requested"
         if backend != "torch":
             if backend == "numpy":
-                twin = NumpyPolicy.from_weights(weights, eps)
+                twin = NumpyPolicy.from_weights(weights, eps, dim)
             else:
                 from m3imic_core.onnx_policy import (
                     OnnxPolicy,  # onnxruntime only where it is asked for
@@ -163,7 +167,7 @@ class PolicyRunner:
         for m, i in MODALITY_INDEX.items():
             for _ in range(trials):
                 w = torch.randn(1, layout.WINDOW_DIMS[m], generator=gen)
-                p = torch.randn(1, layout.PROPRIOCEPTION_DIM, generator=gen)
+                p = torch.randn(1, self.proprio_dim, generator=gen)
                 with torch.no_grad():
                     expected = self.net(w, p, i).numpy()
                 got = twin.act(twin.encode(w.numpy(), i), p.numpy())
@@ -176,7 +180,7 @@ class PolicyRunner:
         """One dry run per modality: the network must map the real sizes to 29 finite actions."""
         for m, i in MODALITY_INDEX.items():
             w = torch.zeros(1, layout.WINDOW_DIMS[m])
-            p = torch.zeros(1, layout.PROPRIOCEPTION_DIM)
+            p = torch.zeros(1, self.proprio_dim)
             with torch.no_grad():
                 a = self.net(w, p, i)
             if tuple(a.shape) != (1, robot.NUM_JOINTS) or not torch.isfinite(a).all():

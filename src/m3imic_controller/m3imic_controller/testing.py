@@ -42,14 +42,16 @@ def random_policy_weights(
     action_gain: float = 0.1,
     modality_offset: float = 0.0,
     seed: int = 0,
+    reference_root_motion: bool = False,
 ) -> dict[str, np.ndarray]:
     """A DeployedPolicy state dict with random weights (see the module docstring)."""
     torch.manual_seed(seed)
     z = layout.LATENT_DIM
+    n_p = layout.proprioception_dim(reference_root_motion)
     w: dict[str, np.ndarray] = {}
     for m, name in zip(layout.MODALITIES, ENCODERS):
         w.update(_linear_stack(name, [layout.WINDOW_DIMS[m], *hidden, z]))
-    sizes = [z + layout.PROPRIOCEPTION_DIM, *hidden, robot.NUM_JOINTS]
+    sizes = [z + n_p, *hidden, robot.NUM_JOINTS]
     w.update(_linear_stack("mlp", sizes))
     last = 2 * (len(sizes) - 2)
     w[f"mlp.{last}.weight"] *= action_gain
@@ -71,8 +73,8 @@ def random_policy_weights(
         wt, b = w[f"mlp.{last}.weight"], w[f"mlp.{last}.bias"]
         wt[:, 0] = modality_offset
         b -= 2.0 * modality_offset
-    w["normalizer._mean"] = np.zeros(z + layout.PROPRIOCEPTION_DIM, dtype=np.float32)
-    w["normalizer._std"] = np.ones(z + layout.PROPRIOCEPTION_DIM, dtype=np.float32)
+    w["normalizer._mean"] = np.zeros(z + n_p, dtype=np.float32)
+    w["normalizer._std"] = np.ones(z + n_p, dtype=np.float32)
     return w
 
 
@@ -83,9 +85,12 @@ def make_test_artifact(
     action_gain: float = 0.1,
     modality_offset: float = 0.0,
     target_limits: str = "soft",
+    reference_root_motion: bool = False,
 ) -> Path:
     """Write a random-weights policy artifact to ``path`` (see module docstring)."""
-    weights = random_policy_weights(tuple(hidden), action_gain, modality_offset, seed)
+    weights = random_policy_weights(
+        tuple(hidden), action_gain, modality_offset, seed, reference_root_motion
+    )
     provenance = {
         "source": "m3imic_controller.testing.make_test_artifact",
         "seed": seed,
@@ -94,7 +99,12 @@ def make_test_artifact(
         "modality_offset": modality_offset,
     }
     artifact.save_artifact(
-        path, weights, provenance, normalizer_eps=0.0, target_limits=target_limits
+        path,
+        weights,
+        provenance,
+        normalizer_eps=0.0,
+        target_limits=target_limits,
+        reference_root_motion=reference_root_motion,
     )
     return Path(path)
 
@@ -117,13 +127,17 @@ def robot_reference_msg(
     root_quat: np.ndarray | None = None,
     joint_names=robot.JOINT_NAMES,
     frame_index: int = 0,
+    root_lin_vel: np.ndarray | None = None,
 ):
     """m3imic_msgs/RobotReference with frames (n, 29), root orientations (n, 4) wxyz, the pelvis
-    at the default height above the origin."""
+    at the default height above the origin, moving at ``root_lin_vel`` (n, 3) if given."""
     q = np.atleast_2d(joint_pos)
     p = np.tile([0.0, 0.0, robot.DEFAULT_ROOT_HEIGHT], (len(q), 1))
     rq = _root_quats(root_quat, len(q))
-    return _message("robot", stamp, frame_index, joint_names, joint_pos=q, root_pos=p, root_quat=rq)
+    vel = {} if root_lin_vel is None else {"root_lin_vel": np.atleast_2d(root_lin_vel)}
+    return _message(
+        "robot", stamp, frame_index, joint_names, joint_pos=q, root_pos=p, root_quat=rq, **vel
+    )
 
 
 def human_reference_msg(

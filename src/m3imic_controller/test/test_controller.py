@@ -672,3 +672,35 @@ def test_state_age_is_the_older_of_the_newest_joints_and_imu(runner):
     assert ctl.state_age(1.02) == pytest.approx(0.03)
     ctl.on_imu((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), 1.01)
     assert ctl.state_age(1.02) == pytest.approx(0.02)  # the joints are now the older
+
+
+@pytest.mark.parametrize("root_motion", [False, True])
+def test_the_reference_root_velocity_reaches_the_actor_only_if_the_artifact_was_trained_with_it(
+    tmp_path, root_motion
+):
+    path = testing.make_test_artifact(
+        tmp_path / "p.safetensors", action_gain=0.5, reference_root_motion=root_motion
+    )
+    runner = PolicyRunner.load(path)
+    assert runner.reference_root_motion is root_motion
+    assert runner.proprio_dim == (136 if root_motion else 96)
+
+    def tracked(speed: float) -> np.ndarray:
+        ctl = make(runner, ramp_duration=0.0, blend_duration=0.0)
+        loop = Loop(ctl).step(5)
+        vel = np.tile([speed, 0.0, 0.0], (10, 1))
+        for _ in range(5):
+            msg = testing.robot_reference_msg(
+                loop.t, np.tile(robot.DEFAULT_JOINT_POS, (10, 1)), root_lin_vel=vel
+            )
+            assert ctl.on_reference("robot", msg, loop.t) == ""
+            loop.step(1)
+        assert ctl.sm.state is State.TRACKING
+        return loop.positions()[-1]
+
+    standing, walking = tracked(0.0), tracked(1.2)
+    assert np.all(np.isfinite(walking))
+    if root_motion:
+        assert np.abs(walking - standing).max() > 1e-4  # the actor sees how fast the reference goes
+    else:
+        np.testing.assert_array_equal(walking, standing)  # the method's actor has no such input

@@ -1,5 +1,7 @@
 """The deployed observation equals the training observation for the same state."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -210,3 +212,34 @@ def test_numpy_proprioception_returns_fresh_tensors_equal_to_torch_to_float32_ro
             got, exp, rtol=0, atol=1e-6
         )  # torch rotates in float32: a few ulp of 1
     assert len({o.data_ptr() for o in outs}) == len(outs)
+
+
+@pytest.mark.parametrize("modality", layout.MODALITIES)
+def test_the_root_motion_term_equals_the_training_motion_library(modality):
+    ml = pytest.importorskip("m3imic_train.motion_library")
+    clip = random_clip()
+    lib = ml.MotionLibrary([ml.ClipArrays("c", clip)])
+    ts = [0, 12, 35, 39]  # 35, 39: clamped at the clip end, the last frame's velocity repeats
+    train = lib.windows(torch.zeros(len(ts), dtype=torch.long), torch.tensor(ts))["root_motion"]
+    builder = ob.ObservationBuilder(reference_root_motion=True)
+    anchor = robot.TRACKED_BODIES.index(robot.ANCHOR_BODY)
+    st = RobotState(
+        robot.DEFAULT_JOINT_POS.copy(), np.zeros(29), clip["root_quat"][0], np.zeros(3), 0, 0
+    )
+    for i, t in enumerate(ts):
+        idx = np.minimum(t + np.asarray(layout.WINDOW_OFFSETS), clip["joint_pos"].shape[0] - 1)
+        w = message_window(clip, modality, t)
+        # what a reference node sends: the pelvis's world velocity of each window frame
+        w = dataclasses.replace(
+            w,
+            root_lin_vel=clip["body_lin_vel_w"][idx, anchor],
+            root_ang_vel=clip["body_ang_vel_w"][idx, anchor],
+        )
+        p = builder.actor_proprioception(st, w, np.zeros(29))
+        assert p.shape == (1, layout.proprioception_dim(True))
+        torch.testing.assert_close(p[0, 96:], train[i], rtol=0, atol=1e-5)
+        torch.testing.assert_close(
+            p[0, :96], builder.proprioception(st, w.root_quat[0], np.zeros(29))[0]
+        )
+    # a policy of the method's layout gets the 96 values alone
+    assert ob.ObservationBuilder().actor_proprioception(st, w, np.zeros(29)).shape == (1, 96)

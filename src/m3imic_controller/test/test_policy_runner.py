@@ -263,9 +263,9 @@ def test_twin_falls_back_to_torch_when_its_numbers_differ(artifact_path, monkeyp
     real = policy_runner.NumpyPolicy.from_weights
 
     def off_by_a_bit(
-        weights, eps
+        weights, eps, proprio_dim
     ):  # a twin whose arithmetic is not the network's (e.g. another activation)
-        twin = real(weights, eps)
+        twin = real(weights, eps, proprio_dim)
         twin.actor[-1][1][:] += 1e-3
         return twin
 

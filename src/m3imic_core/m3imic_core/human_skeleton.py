@@ -53,6 +53,8 @@ _REST = {
 }
 #: (22, 3) rest offsets from the parent joint [m], in JOINTS order
 REST_OFFSETS = np.array([_REST[j] for j in JOINTS], dtype=np.float64)
+#: hip to ankle of the mean adult [m]: thigh + shank rest offsets
+LEG_LENGTH = float(np.linalg.norm(_REST["left_knee"]) + np.linalg.norm(_REST["left_ankle"]))
 
 #: pelvis height of the rest skeleton standing on its feet [m] (hip + thigh + shank + foot drop)
 REST_PELVIS_HEIGHT = float(

@@ -9,3 +9,10 @@ float64[] positions
 #   position    [m]  used for alignment / evaluation only (the policy never sees it)
 #   orientation unit quaternion (x, y, z, w); this is what the policy tracks
 geometry_msgs/Pose root_pose
+
+# Reference root (pelvis) velocity in the world frame (Z up): linear [m/s]
+# and angular [rad/s], as the source estimates it (clips: central finite
+# differences at 50 fps; a live rig: differences of its root samples). What
+# a policy trained with the reference root motion sees of how fast the
+# reference travels and turns. All zero: the reference stands still.
+geometry_msgs/Twist root_velocity

@@ -60,6 +60,15 @@ class PlanarAlignment:
         out[..., 1] = s * pos[..., 0] + c * pos[..., 1] + self.ty
         return out, self.rotate(quat)
 
+    def rotate_vectors(self, v: np.ndarray) -> np.ndarray:
+        """Aligned world vectors (..., 3): velocities turn with the heading, no translation."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        v = np.asarray(v, dtype=np.float64)
+        out = v.copy()
+        out[..., 0] = c * v[..., 0] - s * v[..., 1]
+        out[..., 1] = s * v[..., 0] + c * v[..., 1]
+        return out
+
     def rotate(self, quat: np.ndarray) -> np.ndarray:
         """Aligned orientations only (..., 4 wxyz)."""
         q = np.asarray(quat, dtype=np.float64)

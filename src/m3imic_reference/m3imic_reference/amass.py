@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from m3imic_core import layout, motion, robot
+from m3imic_core import human_skeleton, layout, motion, robot
 from m3imic_core import rotations as rot
 
 NUM_BODY_JOINTS = layout.NUM_SMPLX_JOINTS  # 21
@@ -36,6 +36,12 @@ NUM_BODY_JOINTS = layout.NUM_SMPLX_JOINTS  # 21
 MAX_ROTATION_ANGLE = 2.0 * np.pi + 1e-3
 #: translations above this (m) are not a human in a capture volume (millimetres?)
 MAX_TRANSLATION = 1000.0
+#: the G1's hip roll to knee to ankle roll [m] in its MJCF, as the retargeting measures it (a test
+#: checks it on the model)
+G1_LEG_LENGTH = 0.624
+#: human pelvis velocity -> the G1's: the leg-length ratio the retargeting scales paths by, with the
+#: mean adult's legs (m3imic_core.human_skeleton) for a subject of unknown size
+G1_TO_HUMAN_LEG_RATIO = G1_LEG_LENGTH / human_skeleton.LEG_LENGTH
 _Y_UP_TO_Z_UP = np.array([np.cos(np.pi / 4), np.sin(np.pi / 4), 0.0, 0.0])  # +90 deg about x, wxyz
 
 

@@ -2,7 +2,7 @@
 
 Plays the 36-column G1 CSV, mjlab-style npz and the project's own npz
 (``m3imic_core.motion`` loaders), resampled to 50 fps, as windows of 10
-frames 0.04 s apart: the 29 joint angles and the aligned root pose.
+frames 0.04 s apart: the 29 joint angles, the aligned root pose and its velocity.
 """
 
 from __future__ import annotations
@@ -81,6 +81,7 @@ class JointReplayNode(ClipPlayerNode):
             joint_pos=q,
             root_pos=np.stack([p for p, _ in roots]),
             root_quat=np.stack([r for _, r in roots]),
+            **self.root_velocities(cursors),
         )
 
 

@@ -88,6 +88,22 @@ class _LinkTrack:
         a = (tc - t[i0]) / np.maximum(t[i1] - t[i0], 1e-12)
         return (1 - a)[:, None] * p[i0] + a[:, None] * p[i1], rot.quat_slerp(q[i0], q[i1], a)
 
+    def velocity(self, times: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+        """World linear and angular velocity at ``times``: the difference of the poses ``h`` before
+        and after (the dataset's central difference at 50 fps for ``h`` = 0.02 s), one-sided where
+        the samples end, so the newest frame of a hold window has a velocity too."""
+        t = np.asarray(self.t)
+        if len(t) < 2:
+            return np.zeros((len(times), 3)), np.zeros((len(times), 3))
+        lo = np.clip(times - h, t[0], t[-1])
+        hi = np.clip(times + h, t[0], t[-1])
+        span = np.maximum(hi - lo, 1e-6)
+        (p0, q0), (p1, q1) = self.sample(lo), self.sample(hi)
+        lin = (p1 - p0) / span[:, None]
+        ang = rot.quat_to_axis_angle(rot.quat_mul(q1, rot.quat_conjugate(q0))) / span[:, None]
+        moving = (hi - lo) > 1e-6
+        return lin * moving[:, None], ang * moving[:, None]
+
 
 @dataclass(frozen=True)
 class EeWindow:
@@ -97,6 +113,8 @@ class EeWindow:
     ee_pos: np.ndarray  # (K, 5, 3) in the root frame, m
     ee_quat: np.ndarray  # (K, 5, 4) in the root frame, wxyz
     root_quat: np.ndarray  # (K, 4) root orientation in the (Z-up) world, wxyz
+    root_lin_vel: np.ndarray  # (K, 3) root velocity in the world, m/s
+    root_ang_vel: np.ndarray  # (K, 3) root angular velocity in the world, rad/s
 
 
 class LiveEndEffectors:
@@ -205,4 +223,12 @@ class LiveEndEffectors:
         pos = np.stack([p for p, _ in poses], axis=1)  # (K, 6, 3)
         quat = np.stack([q for _, q in poses], axis=1)  # (K, 6, 4)
         ee_pos, ee_quat = to_root_frame(pos[:, 0], quat[:, 0], pos[:, 1:], quat[:, 1:])
-        return EeWindow(sample_time=float(t0), ee_pos=ee_pos, ee_quat=ee_quat, root_quat=quat[:, 0])
+        lin, ang = self._tracks[self.links[0]].velocity(times, 1.0 / windows.STREAM_FPS)
+        return EeWindow(
+            sample_time=float(t0),
+            ee_pos=ee_pos,
+            ee_quat=ee_quat,
+            root_quat=quat[:, 0],
+            root_lin_vel=lin,
+            root_ang_vel=ang,
+        )

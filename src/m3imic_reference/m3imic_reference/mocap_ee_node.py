@@ -105,6 +105,7 @@ class MocapEeNode(ClipPlayerNode):
             ee_pos=pos,
             ee_quat=quat,
             root_quat=root,
+            **self.root_velocities(cursors),
         )
 
     # ------------------------------------------------------------ live mode
@@ -292,6 +293,8 @@ class MocapEeNode(ClipPlayerNode):
             ee_pos=w.ee_pos,
             ee_quat=w.ee_quat,
             root_quat=self.aligner.alignment.rotate(w.root_quat),
+            root_lin_vel=self.aligner.alignment.rotate_vectors(w.root_lin_vel),
+            root_ang_vel=self.aligner.alignment.rotate_vectors(w.root_ang_vel),
         )
         msg.source_latency = max(0.0, now - w.sample_time)  # input age + preview delay
         self.pub.publish(msg)

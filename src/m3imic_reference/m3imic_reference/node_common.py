@@ -254,6 +254,21 @@ class ClipPlayerNode(Node):
             f"({total} frames at 50 fps), mode {mode}, align to {align}, publishing {topic}"
         )
 
+    #: factor on the published root linear velocity (the SMPL-X player's human-to-G1 leg ratio)
+    root_velocity_scale = 1.0
+
+    def root_velocities(self, cursors: list[Cursor]) -> dict[str, np.ndarray]:
+        """``root_lin_vel`` / ``root_ang_vel`` (K, 3) of the window, world frame: the clip's own
+        (aligned) while it plays, zero while a frame is held (paused, finished): the reference stands."""
+        k = len(cursors)
+        if self.timeline.playback.state is not PlayState.PLAYING:
+            return {"root_lin_vel": np.zeros((k, 3)), "root_ang_vel": np.zeros((k, 3))}
+        twists = [self.timeline.root_velocity(c) for c in cursors]
+        return {
+            "root_lin_vel": self.root_velocity_scale * np.stack([v for v, _ in twists]),
+            "root_ang_vel": np.stack([w for _, w in twists]),
+        }
+
     # ----- to implement
     def load_file(self, path: Path):  # pragma: no cover - abstract
         raise NotImplementedError

@@ -31,6 +31,7 @@ from enum import Enum
 
 import numpy as np
 
+from m3imic_core.velocities import root_twist
 from m3imic_reference import windows
 from m3imic_reference.alignment import (
     G1_FORWARD,
@@ -191,6 +192,8 @@ class AlignedTimeline:
         fps: float = windows.STREAM_FPS,
     ) -> None:
         self.roots = [(np.asarray(p, float), np.asarray(q, float)) for p, q in roots]
+        # the dataset's estimate (m3imic_core.velocities), so a played clip carries training's numbers
+        self.twists = [root_twist(p, q, fps) for p, q in self.roots]
         self.forward_axis = np.asarray(forward_axis, float)
         self.playback = Playback([p.shape[0] for p, _ in self.roots], loop=loop, fps=fps)
         self._align: dict[int, PlanarAlignment] = {}
@@ -240,3 +243,10 @@ class AlignedTimeline:
         """Aligned root position (3,) and orientation (4 wxyz) at a cursor."""
         pos, quat = self.roots[c.clip]
         return self.alignment(c.pass_index).apply(pos[c.frame], quat[c.frame])
+
+    def root_velocity(self, c: Cursor) -> tuple[np.ndarray, np.ndarray]:
+        """Aligned world linear (3,) and angular (3,) root velocity at a cursor: the recorded ones
+        turned by the pass's heading alignment (a translation changes no velocity)."""
+        lin, ang = self.twists[c.clip]
+        a = self.alignment(c.pass_index)
+        return a.rotate_vectors(lin[c.frame]), a.rotate_vectors(ang[c.frame])

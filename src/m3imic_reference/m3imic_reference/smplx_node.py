@@ -1,8 +1,10 @@
 """smplx_node: SMPL-X body motion (AMASS-format .npz) -> /reference/human (human modality).
 
 Windows of 10 frames 0.04 s apart: the 21 parent-relative body joint
-rotations (axis-angle) and the root orientation, heading-aligned to the
-robot. Files at any capture rate are resampled to 50 fps with slerp.
+rotations (axis-angle), the root orientation, heading-aligned to the robot,
+and the root velocity (the human's ``trans`` differenced, scaled to the G1 by
+``root_velocity_scale``). Files at any capture rate are resampled to 50 fps
+with slerp.
 """
 
 from __future__ import annotations
@@ -28,6 +30,14 @@ class SmplxNode(ClipPlayerNode):
         self.up_axis = declare(
             self, "up_axis", "z", "world up axis of the files (AMASS: z)", choices=("z", "y")
         )
+        self.root_velocity_scale = declare(
+            self,
+            "root_velocity_scale",
+            amass.G1_TO_HUMAN_LEG_RATIO,
+            "factor from the human's pelvis velocity to the G1's: the leg-length ratio, as the "
+            "retargeting scales the path (default: the G1's legs over a mean adult's)",
+            float_range=(0.1, 2.0),
+        )
         self.setup_player(
             "",
             "/reference/human",
@@ -48,7 +58,13 @@ class SmplxNode(ClipPlayerNode):
         pb = np.stack([self.items[c.clip].pose_body_aa[c.frame] for c in cursors])
         root = np.stack([self.timeline.root_pose(c)[1] for c in cursors])
         return encode_reference(
-            "human", stamp_msg, frame_index, frame_id=self.frame_id, pose_body=pb, root_quat=root
+            "human",
+            stamp_msg,
+            frame_index,
+            frame_id=self.frame_id,
+            pose_body=pb,
+            root_quat=root,
+            **self.root_velocities(cursors),
         )
 
 

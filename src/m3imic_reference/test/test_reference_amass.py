@@ -124,3 +124,22 @@ def test_not_an_npz(tmp_path):
         amass.load_amass(p)
     with pytest.raises(amass.AmassFormatError, match="no such file"):
         amass.load_amass(tmp_path / "missing.npz")
+
+
+def test_the_g1_leg_length_behind_the_velocity_scale_is_the_models():
+    import mujoco
+
+    from m3imic_core import scene
+
+    m = scene.load_model()
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+
+    def p(name):
+        return d.xpos[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)]
+
+    leg = np.linalg.norm(p("left_knee_link") - p("left_hip_roll_link")) + np.linalg.norm(
+        p("left_ankle_roll_link") - p("left_knee_link")
+    )
+    assert amass.G1_LEG_LENGTH == pytest.approx(leg, abs=1e-3)
+    assert 0.6 < amass.G1_TO_HUMAN_LEG_RATIO < 0.9  # a G1 is a smaller walker than an adult

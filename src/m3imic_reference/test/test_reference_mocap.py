@@ -143,3 +143,19 @@ def test_file_mode_end_effectors_by_fk_match_stored_bodies():
     # torso sits above the pelvis, ankles well below, wrists to the sides (left +y)
     assert (traj.ee_pos[:, 0, 2] > 0.02).all() and (traj.ee_pos[:, 3:, 2] < -0.4).all()
     assert (traj.ee_pos[:, 1, 1] > traj.ee_pos[:, 2, 1]).all()
+
+
+def test_live_windows_carry_the_root_velocity_of_the_rig():
+    for mode, now in (("hold", 1.01), ("delay", 2.015)):
+        live = mocap.LiveEndEffectors(mode=mode, delay=0.36)
+        feed(live, 0.0, 2.0 if mode == "delay" else 1.0, 100.0)
+        w = live.window(now)
+        assert w.root_lin_vel.shape == w.root_ang_vel.shape == (w.ee_pos.shape[0], 3)
+        # the operator walks +x at 1 m/s turning at 0.5 rad/s; the newest frame (hold) is one-sided
+        np.testing.assert_allclose(
+            w.root_lin_vel[:, :2], np.tile([1.0, 0.0], (len(w.root_lin_vel), 1)), atol=1e-9
+        )
+        np.testing.assert_allclose(w.root_ang_vel[:, 2], 0.5, atol=1e-6)
+    one = mocap.LiveEndEffectors(mode="hold", stale_timeout=0.0)
+    feed(one, 0.0, 0.0, 100.0)  # a single sample: no velocity known, standing still
+    assert not one.window(0.0).root_lin_vel.any()

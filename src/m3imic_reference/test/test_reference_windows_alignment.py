@@ -167,3 +167,24 @@ def test_aligned_timeline_without_robot_pose_plays_as_recorded():
     p, q = tl.root_pose(tl.playback.locate(1))
     np.testing.assert_allclose(p, pos[1])
     np.testing.assert_allclose(q, quat[1])
+
+
+def test_aligned_timeline_root_velocity_turns_with_the_alignment():
+    # 1 m/s along +x while turning at pi/2 rad/s, 50 fps; the robot faces +y (yaw pi/2)
+    T = 51
+    s = np.arange(T) / 50.0
+    pos = np.stack([s, np.zeros(T), np.full(T, 0.78)], 1)
+    quat = np.stack([_yaw_quat(y) for y in s * math.pi / 2])
+    tl = AlignedTimeline([(pos, quat)], loop=False)
+    tl.start(0.0, alignment.RobotPose(yaw=math.pi / 2, xy=None))
+    for frame in (0, 25, 50):  # one-sided at both ends, central inside: all exact for this motion
+        lin, ang = tl.root_velocity(tl.playback.locate(frame))
+        np.testing.assert_allclose(
+            lin, [0.0, 1.0, 0.0], atol=1e-9
+        )  # +x turned by the 90 deg alignment
+        np.testing.assert_allclose(ang, [0.0, 0.0, math.pi / 2], atol=1e-9)
+    # the velocity is the clip's root's, by the dataset's estimate (m3imic_core.velocities)
+    from m3imic_core.velocities import root_twist
+
+    lin, _ = root_twist(pos, quat, 50.0)
+    np.testing.assert_allclose(lin[25], [1.0, 0.0, 0.0], atol=1e-9)

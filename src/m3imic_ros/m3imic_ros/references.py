@@ -12,7 +12,8 @@ A structurally valid reference has at least one frame (at most
 ``max_frames``); with more than one, ``frame_dt`` is the window spacing
 (0.04 s); names are exactly the expected joints / links in any order (mapped
 by name); every frame carries one entry per name; every number is finite;
-quaternions are of (nearly) unit norm; ``source_latency`` lies in [0, 10] s.
+quaternions are of (nearly) unit norm; ``source_latency`` lies in [0, 10] s; root
+velocities stay below 15 m/s and 40 rad/s.
 A shorter window is padded by repeating its last frame, as training clamps at
 the end of a clip, and frames beyond the horizon are cut.
 
@@ -47,6 +48,9 @@ MAX_FRAMES = 200  # a longer message is refused before it is decoded
 FRAME_DT_TOLERANCE = 1e-3  # s
 QUAT_NORM_TOLERANCE = 0.1  # |norm - 1| a quaternion may be off before it is refused
 MAX_SOURCE_LATENCY = 10.0  # s; a source claiming more is broken (its input would be stale anyway)
+#: a root velocity beyond these is not a person or a G1 (a unit or differencing error)
+MAX_ROOT_SPEED = 15.0  # m/s
+MAX_ROOT_RATE = 40.0  # rad/s
 
 #: the message's name field and the names it must hold, per modality
 NAMES = {
@@ -91,6 +95,8 @@ class ReferenceWindow:
     ee_quat: np.ndarray | None = None  # ee: (N, 5, 4) wxyz, pelvis frame
     source_latency: float = 0.0  # s, the source's input age + preview delay at publishing
     root_pos: np.ndarray | None = None  # robot: (N, 3) m, reference pelvis in world
+    root_lin_vel: np.ndarray | None = None  # (N, 3) m/s, reference pelvis, world (zeros: unknown)
+    root_ang_vel: np.ndarray | None = None  # (N, 3) rad/s, world
 
     def age(self, now: float) -> float:
         return now - self.stamp
@@ -109,7 +115,16 @@ class ReferenceWindow:
 
 
 #: the fields of a ReferenceWindow that hold one entry per frame
-_FRAME_ARRAYS = ("root_quat", "joint_pos", "pose_body", "ee_pos", "ee_quat", "root_pos")
+_FRAME_ARRAYS = (
+    "root_quat",
+    "joint_pos",
+    "pose_body",
+    "ee_pos",
+    "ee_quat",
+    "root_pos",
+    "root_lin_vel",
+    "root_ang_vel",
+)
 
 
 def smplx_root_to_pelvis(q_root_wxyz: np.ndarray) -> np.ndarray:
@@ -145,6 +160,12 @@ def _ee_frames(ee_pos, ee_quat, root_quat) -> list[EndEffectorFrame]:
     ]
 
 
+def _set_root_velocity(frames, root_lin_vel, root_ang_vel) -> None:
+    for f, v, w in zip(frames, root_lin_vel, root_ang_vel):
+        convert.set_xyz(f.root_velocity.linear, v)
+        convert.set_xyz(f.root_velocity.angular, w)
+
+
 _FRAMES = {"robot": _robot_frames, "human": _human_frames, "ee": _ee_frames}
 
 
@@ -163,11 +184,21 @@ def encode_reference(
     quaternions wxyz: robot ``joint_pos`` (K, 29), ``root_pos`` (K, 3),
     ``root_quat`` (K, 4); human ``pose_body`` (K, 21, 3) axis-angle and the
     SMPL-X ``root_quat`` (K, 4); ee ``ee_pos`` (K, 5, 3), ``ee_quat`` (K, 5, 4)
-    in the root frame and the world ``root_quat`` (K, 4). ``names`` defaults to
-    the stack's joint / link names in their order.
+    in the root frame and the world ``root_quat`` (K, 4); any modality
+    ``root_lin_vel`` / ``root_ang_vel`` (K, 3), world (zero if not given).
+    ``names`` defaults to the stack's joint / link names in their order.
     """
     field, expected, _ = NAMES[modality]
-    msg = MESSAGE_TYPES[modality](frames=_FRAMES[modality](**arrays))
+    lin, ang = arrays.pop("root_lin_vel", None), arrays.pop("root_ang_vel", None)
+    frames = _FRAMES[modality](**arrays)
+    if lin is not None or ang is not None:
+        zero = np.zeros((len(frames), 3))
+        _set_root_velocity(
+            frames,
+            zero if lin is None else np.asarray(lin),
+            zero if ang is None else np.asarray(ang),
+        )
+    msg = MESSAGE_TYPES[modality](frames=frames)
     msg.header.stamp = stamp if isinstance(stamp, Time) else convert.time_msg(stamp)
     msg.header.frame_id = frame_id
     msg.frame_index = int(frame_index)
@@ -307,6 +338,30 @@ def _ee(msg) -> dict[str, np.ndarray]:
 _DECODERS = {"robot": _robot, "human": _human, "ee": _ee}
 
 
+def _root_velocity(msg) -> dict[str, np.ndarray]:
+    """Every frame's ``root_velocity`` (zeros for a frame object without the field: test doubles)."""
+    lin, ang = [], []
+    for f in msg.frames:
+        tw = getattr(f, "root_velocity", None)
+        lin.append(np.zeros(3) if tw is None else convert.xyz(tw.linear))
+        ang.append(np.zeros(3) if tw is None else convert.xyz(tw.angular))
+    out = {"root_lin_vel": np.array(lin), "root_ang_vel": np.array(ang)}
+    checks = (
+        ("root_lin_vel", "linear", MAX_ROOT_SPEED, "m/s"),
+        ("root_ang_vel", "angular", MAX_ROOT_RATE, "rad/s"),
+    )
+    for key, part, limit, unit in checks:
+        _finite(out[key], f"root_velocity.{part}")
+        norm = np.linalg.norm(out[key], axis=-1)
+        if norm.max() > limit:
+            raise ReferenceRejected(
+                "velocity",
+                f"root_velocity.{part} is {norm.max():.3g} {unit} at frame {int(norm.argmax())} "
+                f"(at most {limit:g} {unit})",
+            )
+    return out
+
+
 def decode_reference(
     modality: str,
     msg,
@@ -328,7 +383,7 @@ def decode_reference(
         raise ValueError(f"unknown modality {modality!r}; one of {layout.MODALITIES}") from None
     try:
         n = _check_frames(msg, max_frames, frame_dt_tolerance)
-        arrays = decode(msg)
+        arrays = decode(msg) | _root_velocity(msg)
         stamp, frame_index = convert.stamp_seconds(msg), int(msg.frame_index)
         latency = float(getattr(msg, "source_latency", 0.0))
     except ReferenceRejected:

@@ -203,3 +203,47 @@ def test_status_of_a_clip_source():
     )
     assert (st.clip, st.time, st.frame_index, st.state) == ("walk", 1.5, 75, "PLAYING")
     assert st.input_age == st.preview_delay == -1.0
+
+
+@pytest.mark.parametrize("modality", layout.MODALITIES)
+def test_root_velocity_round_trips_pads_and_defaults_to_standing_still(modality):
+    msg, _ = {"robot": robot_msg, "human": human_msg, "ee": ee_msg}[modality]()
+    w = decode_reference(modality, msg)
+    assert not w.root_lin_vel.any() and not w.root_ang_vel.any()  # not given: zero, standing still
+    n = len(msg.frames)
+    lin, ang = RNG.normal(size=(n, 3)), RNG.normal(size=(n, 3))
+    for f, v, a in zip(msg.frames, lin, ang):
+        f.root_velocity.linear.x, f.root_velocity.linear.y, f.root_velocity.linear.z = v
+        f.root_velocity.angular.x, f.root_velocity.angular.y, f.root_velocity.angular.z = a
+    w = decode_reference(modality, msg)
+    assert w.root_lin_vel.shape == w.root_ang_vel.shape == (layout.HORIZON, 3)
+    np.testing.assert_array_equal(w.root_lin_vel[:n], lin)
+    np.testing.assert_array_equal(w.root_ang_vel[n:], np.tile(ang[-1], (layout.HORIZON - n, 1)))
+    # the encoder writes what the decoder reads
+    again = refs.encode_reference(
+        "robot",
+        0.0,
+        0,
+        joint_pos=np.zeros((n, 29)),
+        root_pos=np.zeros((n, 3)),
+        root_quat=np.tile(ID, (n, 1)),
+        root_lin_vel=lin,
+        root_ang_vel=ang,
+    )
+    np.testing.assert_array_equal(decode_reference("robot", again).root_ang_vel[:n], ang)
+
+
+@pytest.mark.parametrize(
+    ("part", "value", "words"),
+    [
+        ("linear", math.nan, "root_velocity.linear is not finite"),
+        ("linear", 40.0, "root_velocity.linear is 40 m/s at frame 1"),
+        ("angular", 100.0, "root_velocity.angular is 100 rad/s at frame 1"),
+    ],
+)
+def test_an_implausible_root_velocity_is_refused_naming_it(part, value, words):
+    msg, _ = robot_msg()
+    getattr(msg.frames[1].root_velocity, part).x = value
+    with pytest.raises(ReferenceRejected, match=words) as e:
+        decode_reference("robot", msg)
+    assert e.value.kind in ("nan", "velocity")

@@ -13,29 +13,9 @@ import numpy as np
 
 from m3imic_core import motion, robot
 from m3imic_core import rotations as rot
+from m3imic_core.velocities import angular_velocity_world, finite_difference
 
-
-def finite_difference(x: np.ndarray, dt: float) -> np.ndarray:
-    """d/dt along axis 0: central inside, one-sided at both ends."""
-    return np.gradient(x, dt, axis=0)
-
-
-def angular_velocity_world(quat: np.ndarray, dt: float) -> np.ndarray:
-    """World-frame angular velocity (T, ..., 3) from orientations (T, ..., 4 wxyz).
-
-    Uses ``log(q[t+1] q[t-1]^-1) / (2 dt)`` inside and one-sided differences
-    at the ends, so a constant rotation rate is recovered exactly.
-    """
-    T = quat.shape[0]
-    nxt = np.concatenate([quat[1:], quat[-1:]], axis=0)
-    prv = np.concatenate([quat[:1], quat[:-1]], axis=0)
-    span = np.full(T, 2.0 * dt)
-    span[0] = span[-1] = dt
-    if T < 2:
-        return np.zeros(quat.shape[:-1] + (3,))
-    dq = rot.quat_mul(nxt, rot.quat_conjugate(prv))
-    w = rot.quat_to_axis_angle(dq)
-    return w / span.reshape((-1,) + (1,) * (w.ndim - 1))
+__all__ = ["angular_velocity_world", "clip_arrays", "finite_difference"]
 
 
 def clip_arrays(model: mujoco.MjModel, clip: motion.MotionClip) -> dict[str, np.ndarray]:
