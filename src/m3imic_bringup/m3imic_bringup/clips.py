@@ -82,7 +82,8 @@ class ReferenceClip:
         return a["root_pos"][0].copy(), rot.quat_normalize(a["root_quat"][0]), q
 
     def write_amass(self, path: str | Path) -> Path:
-        """The G1-derived SMPL-X motion as an AMASS-format npz (for ``smplx_node``)."""
+        """The G1-derived SMPL-X motion as an AMASS-format npz (for ``smplx_node``); its ``trans`` is the
+        G1's pelvis, so the node plays it with ``root_velocity_scale:=1``."""
         from m3imic_reference import amass
 
         path = Path(path)

@@ -101,6 +101,9 @@ def node_parameters(cfg: StackConfig, clip: ReferenceClip) -> dict[str, tuple[st
     ref = {"use_sim_time": True, "mode": "once", "autostart": True, "align_source": "none"}
     if cfg.modality == "human":
         ref["clip"] = str(clip.write_amass(Path(cfg.workdir) / f"{clip.path.stem}_smplx.npz"))
+        # the file's translation is the G1 clip's own pelvis (ReferenceClip.write_amass): no human
+        # to G1 scaling of its velocity
+        ref["root_velocity_scale"] = 1.0
     else:
         ref["clip"] = str(clip.path)
     if cfg.modality == "ee":

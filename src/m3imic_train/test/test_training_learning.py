@@ -589,3 +589,41 @@ def test_format_1_artifact_converts_with_the_same_numbers(tmp_path):
         == 2
     )
     assert not (tmp_path / "other.safetensors").exists()
+
+
+def test_a_run_resumed_with_the_reference_root_motion_acts_as_before_then_learns_to_use_it(
+    tmp_path,
+):
+    ds = make_tiny_dataset(tmp_path / "ds")
+    run = tmp_path / "run"
+    cfg_file = tmp_path / "cfg.yaml"
+    _cfg(ds, run, 2).to_yaml(cfg_file)
+    assert train.main(["--config", str(cfg_file)]) == 0
+    narrow = export.actor_from_checkpoint(train.latest_checkpoint(run))[0]
+    # resume with the option: the checkpoint's actor (and optimizer moments) widened, same iteration
+    args = ["--resume", "--run-dir", str(run), "--set", "env.reference_root_motion=true"]
+    assert train.main([*args, "--iterations", "2"]) == 0  # nothing to train: loads and stops
+    assert train.main([*args, "--iterations", "4"]) == 0
+    ck = torch.load(train.latest_checkpoint(run), weights_only=True)
+    assert ck["iter"] == 3 and ck["infos"]["config"]["env"]["reference_root_motion"] is True
+    w = ck["actor_state_dict"]["mlp.0.weight"]
+    assert w.shape[1] == layout.LATENT_DIM + 136 and w[:, -40:].abs().max() > 0  # PPO used them
+    # the widened actor, before training, is the narrow one on the method's inputs
+    lib = MotionLibrary.from_folder(ds, split="train")
+    cfg = EnvConfig(num_envs=3, nthread=1, reference_root_motion=True).evaluation()
+    env = M3imicEnv(cfg, lib)
+    o = env.get_observations()
+    state = train.widen_actor_inputs(
+        narrow.state_dict(), w.shape[1], torch.zeros(40), torch.ones(40)
+    )
+    wide = export.actor_from_checkpoint(train.latest_checkpoint(run))[0]
+    wide.load_state_dict(state)
+    narrow_obs = o.clone()
+    narrow_obs["proprio"] = o["proprio"][:, :96]
+    torch.testing.assert_close(wide(o), narrow(narrow_obs))
+    # the export declares the layout, and the node-side twin takes 136 values
+    out = tmp_path / "rm.safetensors"
+    export.export(train.latest_checkpoint(run), out)
+    policy, meta = artifact.load_artifact(out, backend="numpy")
+    assert layout.reference_root_motion_of(meta) and policy.proprio_dim == 136
+    env.close()
