@@ -253,6 +253,9 @@ class M3imicEnv:
         ang_b = tr.quat_apply_inverse(root_quat, ang_w)
         qpos = torch.cat([root_pos, root_quat, q], -1)
         qvel = torch.cat([lin, ang_b, m.joint_vel[f]], -1)
+        if nz.still > 0.0:  # a robot standing in the reference's pose when the motion starts
+            still = torch.rand(n, generator=self.gen, device=self.device) < nz.still
+            qvel[still] = 0.0
         self.backend.set_state(env_ids, qpos, qvel)
         self.episode_length_buf[env_ids] = 0
         self.action[env_ids] = 0.0

@@ -32,6 +32,9 @@ class ResetNoise:
     lin_z: float = 0.2  # m/s
     ang_roll_pitch: float = 0.52  # rad/s
     ang_yaw: float = 0.78  # rad/s
+    #: fraction of resets that start the robot still: the reference's pose (with the noise above) at
+    #: zero velocity, as a robot standing in a clip's first pose when the clip starts (``make demo``)
+    still: float = 0.0
 
     @classmethod
     def off(cls) -> ResetNoise:

@@ -318,3 +318,22 @@ def test_reset_from_rest_stands_still_in_the_default_pose_under_the_reference(da
         lib.body_lin_vel_w[lib.frame_index(e.clip, e.t), 0, :2].norm(dim=-1) > 0.1
     ).any()  # the reference moves
     e.close()
+
+
+def test_still_resets_start_a_share_of_robots_at_zero_velocity_in_the_reference_pose(dataset):
+    from m3imic_train.env_config import ResetNoise
+
+    lib = MotionLibrary.from_folder(dataset, split=None)
+    noise = ResetNoise(**{**vars(ResetNoise.off()), "lin_xy": 0.5, "still": 0.25})
+    e = M3imicEnv(EnvConfig(num_envs=256, randomize=False, reset_noise=noise), lib)
+    still = (e.backend.qvel.abs().amax(dim=1) == 0.0).float().mean().item()
+    assert 0.15 < still < 0.35  # about a quarter, drawn per reset
+    f = lib.frame_index(e.clip, e.t)  # every robot in its reference's pose (no pose noise here)
+    torch.testing.assert_close(
+        e.backend.qpos[:, 7:].float(),
+        lib.joint_pos[f].clamp(e.joint_lo, e.joint_hi),
+        atol=1e-5,
+        rtol=0,
+    )
+    e.close()
+    assert EnvConfig().reset_noise.still == 0.0  # off by default
