@@ -270,9 +270,14 @@ def evaluate(
     success: str = "strict",
     from_rest: bool = False,
     progress: bool = False,
+    from_still: bool = False,
 ) -> dict:
     """Metrics[split][modality] for an artifact; artifact metadata is validated first.
-    ``progress``: a bar per split and modality on stderr."""
+    ``from_still``: every episode starts in the reference's pose at zero velocity (as ``make demo``
+    starts a clip); ``from_rest``: in the default pose. ``progress``: a bar per split and modality
+    on stderr."""
+    if from_rest and from_still:
+        raise ValueError("from_rest and from_still: choose one start")
     if starts not in STARTS:
         raise ValueError(f"starts must be one of {STARTS}, got {starts!r}")
     if success not in SUCCESS:
@@ -285,6 +290,7 @@ def evaluate(
         "success": success,
         "seed": seed,
         "from_rest": from_rest,
+        "from_still": from_still,
         "splits": {},
     }
     for split in splits:
@@ -299,6 +305,7 @@ def evaluate(
                 meta
             )  # the clamp the policy was trained with
             cfg.reference_root_motion = layout.reference_root_motion_of(meta)  # its observations
+            cfg.reset_noise.still = 1.0 if from_still else 0.0
             if success == "paper":  # the 45 deg criterion alone
                 cfg.terminations = terms.TerminationConfig(
                     anchor_height=math.inf,
@@ -472,6 +479,12 @@ def main(argv: list[str] | None = None) -> int:
         "pelvis (default: in the reference's state, with its velocity)",
     )
     ap.add_argument(
+        "--from-still",
+        action="store_true",
+        help="start every episode in the reference's pose at zero velocity, as `make demo` starts a clip "
+        "under a standing robot",
+    )
+    ap.add_argument(
         "--out", default="outputs/eval", help="folder for eval.md, eval.json, error.png"
     )
     ap.add_argument("--quiet", action="store_true", help="no progress bars on stderr")
@@ -498,6 +511,7 @@ def main(argv: list[str] | None = None) -> int:
             success=a.success,
             from_rest=a.from_rest,
             progress=not a.quiet,
+            from_still=a.from_still,
         )
     except (artifact.ArtifactError, ValueError, FileNotFoundError) as e:
         print(f"m3imic-eval: {e}", file=sys.stderr)
@@ -505,10 +519,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     table = markdown_table(res)
-    starts = (
-        f"{a.num_envs} starts per row, {a.starts} (seed {a.seed}){', from rest' if a.from_rest else ''}, "
-        f"success: {a.success}"
-    )
+    start = ", from rest" if a.from_rest else (", from still" if a.from_still else "")
+    starts = f"{a.num_envs} starts per row, {a.starts} (seed {a.seed}){start}, success: {a.success}"
     cats = category_table(res)
     (out / "eval.md").write_text(
         f"# m3imic-eval of {a.policy}\n\n{starts}\n\n{table}{cats}{per_clip_table(res)}"

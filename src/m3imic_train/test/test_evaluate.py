@@ -280,3 +280,30 @@ def test_drift_and_travel_see_a_robot_left_behind():
     assert m.travel[0] == pytest.approx(0.0) and np.isnan(
         m.travel[1]
     )  # env 1's reference does not travel
+
+
+def test_from_still_starts_every_episode_in_the_reference_pose_at_zero_velocity(tiny, tmp_path):
+    out = tmp_path / "eval"
+    args = [str(artifact.default_artifact_path()), "--dataset", str(tiny), "--splits", "train"]
+    args += ["--modalities", "robot", "--num-envs", "4", "--quiet", "--out", str(out)]
+    assert evaluate.main([*args, "--from-still"]) == 0
+    res = json.loads((out / "eval.json").read_text())
+    assert res["from_still"] is True and not res["from_rest"]
+    assert (
+        "4 starts per row, even (seed 1), from still, success: strict"
+        in (out / "eval.md").read_text()
+    )
+    # a still start is slower off the mark than one at the reference's speed
+    still = res["splits"]["train"]["robot"]
+    assert evaluate.main(args) == 0
+    moving = json.loads((out / "eval.json").read_text())["splits"]["train"]["robot"]
+    assert still["travel_ratio"] < moving["travel_ratio"]
+    with pytest.raises(ValueError, match="choose one start"):
+        evaluate.evaluate(
+            artifact.default_artifact_path(),
+            tiny,
+            ["train"],
+            ["robot"],
+            from_rest=True,
+            from_still=True,
+        )
