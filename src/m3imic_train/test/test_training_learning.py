@@ -621,6 +621,13 @@ def test_a_run_resumed_with_the_reference_root_motion_acts_as_before_then_learns
     narrow_obs = o.clone()
     narrow_obs["proprio"] = o["proprio"][:, :96]
     torch.testing.assert_close(wide(o), narrow(narrow_obs))
+    # a warm start of the method's observations (float16 weights) widens the same way
+    narrow_run = train.latest_checkpoint(run).with_name("model_1.pt")
+    warm = export.write_warm_start(narrow_run, tmp_path / "warm.pt")
+    opts = ["--set", "env.reference_root_motion=true", "--run-dir", str(tmp_path / "b")]
+    assert train.main(["--config", str(cfg_file), "--init-from", str(warm), *opts]) == 0
+    b = torch.load(train.latest_checkpoint(tmp_path / "b"), weights_only=True)["actor_state_dict"]
+    assert b["mlp.0.weight"].shape == w.shape and b["mlp.0.weight"][:, -40:].abs().max() < 0.02
     # the export declares the layout, and the node-side twin takes 136 values
     out = tmp_path / "rm.safetensors"
     export.export(train.latest_checkpoint(run), out)
