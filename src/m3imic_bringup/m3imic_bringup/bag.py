@@ -11,8 +11,11 @@ rosbags type store — the Jazzy store for standard types, plus the project's
 
 ROS-free: the recorder node (:mod:`m3imic_bringup.bag_record`) hands it
 bytes; :func:`summarize` and :func:`read_messages` read a bag back (the
-``bag_info`` tool and the tests). A file that is not a readable bag — missing,
-truncated, not MCAP — raises :class:`BagError` naming the path and the reason.
+``bag_info`` tool and the tests), with the message definitions the bag was
+recorded with (its MCAP schemas), so a bag stays readable after a message
+changes (``root_velocity`` was added to the reference frames). A file that is
+not a readable bag — missing, truncated, not MCAP — raises :class:`BagError`
+naming the path and the reason.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.interfaces import MessageDefinitionFormat
+from rosbags.typesys import Stores, TypesysError, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 #: rosbag2 metadata version of ROS 2 Jazzy
@@ -50,6 +54,24 @@ def typestore(extra_share_dirs: dict[str, Path] | None = None) -> Typestore:
         for name, text in msg_files(Path(share), pkg).items():
             types.update(get_types_from_msg(text, name))
     store.register(types)
+    return store
+
+
+def recorded_typestore(path: Path, reader: Reader) -> Typestore:
+    """The Jazzy store plus every definition the bag carries (its MCAP schemas), then this install's
+    ``m3imic_msgs`` for any type the bag does not define: a message is decoded as it was recorded."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    recorded: dict = {}
+    try:
+        for c in reader.connections:
+            d = c.msgdef
+            if d is not None and d.format is MessageDefinitionFormat.MSG and d.data:
+                recorded.update(get_types_from_msg(d.data, c.msgtype))
+        store.register(recorded)
+    except TypesysError as e:
+        raise BagError(f"{path}: its message definitions do not parse ({e})") from e
+    here = typestore()
+    store.register({k: v for k, v in here.fielddefs.items() if k not in store.fielddefs})
     return store
 
 
@@ -152,10 +174,11 @@ def summarize(path: Path) -> BagSummary:
 def read_messages(
     path: Path, topics: list[str] | None = None, store: Typestore | None = None
 ) -> Iterator[tuple[str, int, object]]:
-    """Decoded ``(topic, receive time ns, message)`` of a bag, in time order."""
-    store = store or typestore()
+    """Decoded ``(topic, receive time ns, message)`` of a bag, in time order; ``store`` None: the
+    definitions the bag was recorded with (:func:`recorded_typestore`)."""
     r = _open(path)
     try:
+        store = store or recorded_typestore(Path(path), r)
         conns = [c for c in r.connections if topics is None or c.topic in topics]
         try:
             for conn, t, raw in r.messages(connections=conns):

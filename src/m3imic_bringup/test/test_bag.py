@@ -93,3 +93,47 @@ def test_not_a_bag_and_missing_bag_are_refused(tmp_path, store):
     (tmp_path / "taken").mkdir()
     with pytest.raises(BagError, match="already exists"):
         BagWriter(tmp_path / "taken", store)
+
+
+def test_a_bag_of_an_older_message_definition_decodes_as_it_was_recorded(tmp_path, store):
+    # m3imic_msgs as it was before the reference frames gained root_velocity
+    old = tmp_path / "old_msgs"
+    (old / "msg").mkdir(parents=True)
+    for p in (MSGS / "msg").glob("*.msg"):
+        text = p.read_text()
+        if p.name == "RobotJointFrame.msg":
+            text = text.replace("geometry_msgs/Twist root_velocity", "")
+        (old / "msg" / p.name).write_text(text)
+    old_store = typestore({"m3imic_msgs": old})
+    assert "root_velocity" not in dict(old_store.fielddefs["m3imic_msgs/msg/RobotJointFrame"][1])
+    T = old_store.types
+    frame = T["m3imic_msgs/msg/RobotJointFrame"](
+        positions=np.full(29, 0.25),
+        root_pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=1.0, y=2.0, z=0.8),
+            orientation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
+        ),
+    )
+    msg = T["m3imic_msgs/msg/RobotReference"](
+        header=T["std_msgs/msg/Header"](
+            stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=0), frame_id="world"
+        ),
+        frame_index=4,
+        frame_dt=0.04,
+        joint_names=list(robot.JOINT_NAMES),
+        frames=[frame, frame],
+        source_latency=0.0,
+    )
+    bag = tmp_path / "old_bag"
+    w = BagWriter(bag, old_store)
+    assert w.add_topic("/reference/robot", "m3imic_msgs/msg/RobotReference")
+    w.write(
+        "/reference/robot", 1, bytes(old_store.serialize_cdr(msg, "m3imic_msgs/msg/RobotReference"))
+    )
+    w.close()
+    ((_, _, got),) = read_messages(bag)  # the bag's own schema, not this install's newer one
+    assert got.frame_index == 4 and len(got.frames) == 2
+    np.testing.assert_allclose(got.frames[1].positions, 0.25)
+    assert got.frames[0].root_pose.position.y == 2.0
+    with pytest.raises(BagError, match="damaged or truncated"):  # read with the new definition
+        list(read_messages(bag, store=store))
