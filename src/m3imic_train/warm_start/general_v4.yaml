@@ -2,7 +2,7 @@ dataset: data/m3imic_dataset
 split: train
 clips: []
 max_clips: 0
-run_dir: runs/general_v3
+run_dir: runs/general_v4
 iterations: 20000
 save_interval: 10
 keep_last: 10
@@ -22,6 +22,7 @@ env:
   default_joint_offset: 0.01
   clamp_targets: true
   target_limits: hard
+  reference_root_motion: true
   reset_noise:
     xy: 0.05
     z: 0.01
@@ -32,6 +33,7 @@ env:
     lin_z: 0.2
     ang_roll_pitch: 0.52
     ang_yaw: 0.78
+    still: 0.2
   pushes:
     interval_s:
     - 1.0
