@@ -78,12 +78,13 @@ class M3imicRunner(OnPolicyRunner):
             Path(tmp).unlink(missing_ok=True)
         prune_checkpoints(Path(d), self.train_cfg.keep_last, self.train_cfg.keep_every)
 
-    #: (mean, var) of inputs to append to a checkpoint's narrower actor on load (:mod:`.widen`)
+    #: (mean, var) of inputs to append to a checkpoint's or warm start's narrower actor (:mod:`.widen`)
     widen_stats: tuple[torch.Tensor, torch.Tensor] | None = None
 
-    def _widened(self, loaded: dict) -> dict:
-        """``loaded`` with its actor, and the optimizer's moments of its first layer, widened to
-        this run's actor inputs (a resume that adds the reference root motion)."""
+    def widened(self, loaded: dict) -> dict:
+        """``loaded`` (a checkpoint or a warm start) with its actor, and the optimizer's moments of its
+        first layer if it has them, widened to this run's actor inputs (a resume or warm start of the
+        method's observations for a run that adds the reference root motion)."""
         actor = getattr(self.alg, "_raw_actor", self.alg.actor)  # the module the optimizer holds
         first = actor.state_dict()[FIRST_LAYER]
         old_in, new_in = loaded["actor_state_dict"][FIRST_LAYER].shape[1], first.shape[1]
@@ -94,14 +95,17 @@ class M3imicRunner(OnPolicyRunner):
             **loaded,
             "actor_state_dict": widen_actor_inputs(loaded["actor_state_dict"], new_in, mean, var),
         }
-        params = [p for g in self.alg.optimizer.param_groups for p in g["params"]]
-        index = next(i for i, p in enumerate(params) if p is actor.get_parameter(FIRST_LAYER))
-        out["optimizer_state_dict"] = widen_optimizer_state(
-            loaded["optimizer_state_dict"], index, old_in, new_in
-        )
+        zero = "new weights zero"
+        if "optimizer_state_dict" in loaded:
+            params = [p for g in self.alg.optimizer.param_groups for p in g["params"]]
+            index = next(i for i, p in enumerate(params) if p is actor.get_parameter(FIRST_LAYER))
+            out["optimizer_state_dict"] = widen_optimizer_state(
+                loaded["optimizer_state_dict"], index, old_in, new_in
+            )
+            zero = "new weights and moments zero"
         print(
-            f"m3imic-train: the checkpoint's actor widened from {old_in} to {new_in} inputs "
-            "(reference root motion; new weights and moments zero)"
+            f"m3imic-train: the actor widened from {old_in} to {new_in} inputs "
+            f"(reference root motion; {zero})"
         )
         return out
 
@@ -115,7 +119,7 @@ class M3imicRunner(OnPolicyRunner):
         # read as data only (rsl-rl's own load unpickles with weights_only=False)
         loaded = safe_torch_load(path)
         if self.widen_stats is not None:
-            loaded = self._widened(loaded)
+            loaded = self.widened(loaded)
         if self.alg.load(loaded, load_cfg, strict):
             self.current_learning_iteration = loaded["iter"]
         infos = loaded["infos"]
@@ -305,17 +309,6 @@ def root_motion_stats(lib: MotionLibrary, cfg: TrainConfig) -> tuple[torch.Tenso
     return feat.mean(dim=0).repeat(reps).float(), var.repeat(reps).float()
 
 
-def _widen_to(warm: dict, actor: torch.nn.Module, stats: tuple[torch.Tensor, torch.Tensor]) -> dict:
-    """``warm`` with its actor's inputs widened to ``actor``'s (a warm start of the method's
-    observations for a run with the reference root motion)."""
-    state = warm["actor_state_dict"]
-    new_in = actor.state_dict()[FIRST_LAYER].shape[1]
-    if state[FIRST_LAYER].shape[1] == new_in:
-        return warm
-    print("m3imic-train: the warm start's actor widened (reference root motion; new weights zero)")
-    return {**warm, "actor_state_dict": widen_actor_inputs(state, new_in, *stats)}
-
-
 def main(argv: list[str] | None = None) -> int:
     try:
         cfg, args = parse_config(argv)
@@ -377,8 +370,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"m3imic-train: resumed from {ckpt} at iteration {runner.current_learning_iteration}")
     elif warm is not None:
         try:
-            if cfg.env.reference_root_motion:
-                warm = _widen_to(warm, runner.alg.actor, root_motion_stats(lib, cfg))
+            if runner.widen_stats is not None:
+                warm = runner.widened(warm)
             runner.alg.load(warm, {"actor": True, "critic": True}, strict=True)
         except (KeyError, RuntimeError) as e:
             env.close()
