@@ -100,7 +100,7 @@ class PolicyRunner:
         self.target_limits = artifact.target_limits(metadata)
         #: the policy was trained with the reference root motion in its proprioception (136 values)
         self.reference_root_motion = layout.reference_root_motion_of(metadata)
-        self.proprio_dim = layout.proprioception_dim(self.reference_root_motion)
+        self.proprio_dim = layout.proprioception_dim_of(metadata)
         lim = np.asarray(robot.TARGET_LIMITS[self.target_limits], dtype=np.float64)
         self.q_min, self.q_max = _frozen(lim[:, 0]), _frozen(lim[:, 1])
         self._zero = _frozen(np.zeros(robot.NUM_JOINTS))
@@ -134,7 +134,7 @@ class PolicyRunner:
             threadpool_limits(limits=num_threads, user_api="blas")
         weights, meta = artifact.load_weights(path, sha256_pin=sha256)
         eps = meta["network"]["normalizer_eps"]  # validated by load_weights
-        dim = layout.proprioception_dim(layout.reference_root_motion_of(meta))
+        dim = layout.proprioception_dim_of(meta)
         try:
             net = TorchPolicy.from_weights(weights, eps, dim)
         except LayoutError as e:

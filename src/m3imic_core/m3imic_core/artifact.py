@@ -311,7 +311,7 @@ def load_artifact(path: str | os.PathLike, sha256_pin: str = "", backend: str = 
 
     weights, meta = load_weights(path, sha256_pin)
     eps = meta["network"]["normalizer_eps"]  # checked by load_weights
-    dim = layout.proprioception_dim(layout.reference_root_motion_of(meta))
+    dim = layout.proprioception_dim_of(meta)
     try:
         if backend == "numpy":
             return NumpyPolicy.from_weights(weights, eps, dim), meta

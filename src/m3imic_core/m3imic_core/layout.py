@@ -191,3 +191,8 @@ def reference_root_motion_of(meta: dict) -> bool:
     """Whether an artifact's metadata (the whole of it) declares the root-motion layout."""
     lay = meta.get("layout")
     return isinstance(lay, dict) and lay.get("reference_root_motion") is True
+
+
+def proprioception_dim_of(meta: dict) -> int:
+    """The proprioception size an artifact's network takes (96, or 136 with the root motion)."""
+    return proprioception_dim(reference_root_motion_of(meta))

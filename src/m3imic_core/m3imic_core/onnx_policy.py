@@ -60,7 +60,7 @@ def build_models(
     weights: dict[str, np.ndarray], normalizer_eps: float, metadata: dict
 ) -> dict[str, onnx.ModelProto]:
     """The four graphs of a DeployedPolicy state dict (see the module docstring), by name."""
-    proprio_dim = layout.proprioception_dim(layout.reference_root_motion_of(metadata))
+    proprio_dim = layout.proprioception_dim_of(metadata)
     encoders, actor, mean, std_eps = parse_weights(weights, normalizer_eps, proprio_dim)
     models = {}
     for m, enc in zip(layout.MODALITIES, encoders):
@@ -131,7 +131,6 @@ class OnnxPolicy:
         self._actor = ort.InferenceSession(
             models["actor"], opts, providers=["CPUExecutionProvider"]
         )
-        self.proprio_dim = int(self._actor.get_inputs()[1].shape[1])
 
     @classmethod
     def from_weights(

@@ -38,7 +38,6 @@ class TorchPolicy(nn.Module):
         self.mlp = _sequential(actor)
         self.register_buffer("mean", torch.from_numpy(mean.copy()))
         self.register_buffer("inv_std", torch.from_numpy((1.0 / std_eps).astype(np.float32)))
-        self.proprio_dim = int(mean.shape[0]) - layout.LATENT_DIM
         self.requires_grad_(False)
         self.eval()
 
