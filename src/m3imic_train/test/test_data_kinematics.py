@@ -6,6 +6,7 @@ import pytest
 
 from m3imic_core import robot
 from m3imic_core import rotations as rot
+from m3imic_core.velocities import angular_velocity_world
 from m3imic_train.data import kinematics, quality
 
 
@@ -24,7 +25,7 @@ def test_constant_rotation_rate_is_recovered_exactly():
         np.array([0.9, 0.1, 0.3, 0.3]) / np.linalg.norm([0.9, 0.1, 0.3, 0.3]),
     )
     np.testing.assert_allclose(
-        kinematics.angular_velocity_world(q, 0.02), np.broadcast_to(w, (40, 3)), atol=1e-9
+        angular_velocity_world(q, 0.02), np.broadcast_to(w, (40, 3)), atol=1e-9
     )
 
 

@@ -15,8 +15,6 @@ from m3imic_core import motion, robot
 from m3imic_core import rotations as rot
 from m3imic_core.velocities import angular_velocity_world, finite_difference
 
-__all__ = ["angular_velocity_world", "clip_arrays", "finite_difference"]
-
 
 def clip_arrays(model: mujoco.MjModel, clip: motion.MotionClip) -> dict[str, np.ndarray]:
     """All robot-side dataset fields of ``clip`` (must already be at its final rate).
