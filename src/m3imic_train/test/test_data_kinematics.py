@@ -7,7 +7,7 @@ import pytest
 from m3imic_core import robot
 from m3imic_core import rotations as rot
 from m3imic_core.velocities import angular_velocity_world
-from m3imic_train.data import kinematics, quality
+from m3imic_train.data import quality
 
 
 @pytest.fixture(scope="module")
