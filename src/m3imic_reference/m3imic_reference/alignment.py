@@ -53,11 +53,9 @@ class PlanarAlignment:
 
     def apply(self, pos: np.ndarray, quat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Aligned copies of world positions (..., 3) and orientations (..., 4 wxyz)."""
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        pos = np.asarray(pos, dtype=np.float64)
-        out = pos.copy()
-        out[..., 0] = c * pos[..., 0] - s * pos[..., 1] + self.tx
-        out[..., 1] = s * pos[..., 0] + c * pos[..., 1] + self.ty
+        out = self.rotate_vectors(pos)
+        out[..., 0] += self.tx
+        out[..., 1] += self.ty
         return out, self.rotate(quat)
 
     def rotate_vectors(self, v: np.ndarray) -> np.ndarray:
