@@ -17,7 +17,8 @@ minutes, so only same-run ratios mean anything):
 | G1 LowCmd / LowState per message | bench_lowlevel.py | the nodes' CDR bytes path | rclpy's message objects |
 
 The scripts print their own tables; this runner keeps their output
-verbatim in the page, below the summary.
+verbatim in the page, below the summary. The page's hand-written ``## ``
+sections (studies measured with other options) are carried over as they are.
 """
 
 from __future__ import annotations
@@ -90,6 +91,32 @@ def git_commit() -> str:
         ).stdout.strip()
     except OSError:
         return "?"
+
+
+RAW_OUTPUT = "## Raw output"
+
+
+def kept_sections(page: str) -> list[str]:
+    """The lines of the page's own ``## `` sections before its raw output, to carry into the new page.
+
+    Studies measured by hand (a benchmark under real-time scheduling, a backend comparison) are
+    written between the generated summary and the raw output; a rerun of this script keeps them.
+    """
+    lines = page.splitlines()
+    try:
+        start = next(i for i, ln in enumerate(lines) if ln.startswith("## "))
+    except StopIteration:
+        return []
+    end = lines.index(RAW_OUTPUT) if RAW_OUTPUT in lines else len(lines)
+    return lines[start:end]
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a file beside it, so a failed run leaves the old page whole."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    part = path.with_name(path.name + ".part")
+    part.write_text(text)
+    part.replace(path)
 
 
 def f(x, nd=2) -> str:
@@ -322,12 +349,13 @@ def main() -> int:
         f"simulated / wall seconds. Training: env-steps/s of {a.train_envs} environments, physics on 2 threads. Dataset: wall "
         "seconds for the same clips.",
         "",
-        "## Raw output",
+        RAW_OUTPUT,
     ]
     for name, out, dt, rc in raw:
         md += ["", f"### {name} (exit {rc}, {dt:.0f} s)", "", "```", out.strip()[-6000:], "```"]
-    a.out.parent.mkdir(parents=True, exist_ok=True)
-    a.out.write_text("\n".join(md) + "\n")
+    kept = kept_sections(a.out.read_text()) if a.out.is_file() else []
+    md[md.index("## Raw output") : md.index("## Raw output")] = kept
+    write_atomically(a.out, "\n".join(md) + "\n")
     print(f"[run_all] wrote {a.out}")
     return 0 if all(r[3] == 0 for r in raw) else 1
 
