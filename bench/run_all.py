@@ -337,8 +337,8 @@ def main() -> int:
         f"Written by `python bench/run_all.py` on {started:%Y-%m-%d %H:%M} UTC at commit `{git_commit()}`.",
         "",
         f"**Machine**: {machine()}. Load average (1 min) {load0[0]:.1f} at the start, {load1[0]:.1f} at the end "
-        "— the machine was shared with a training run and other work, so absolute numbers are pessimistic; the "
-        "ratios to the same-run baselines are what to compare.",
+        f"on {os.cpu_count()} CPUs (a load near or above the CPU count means the machine was shared and absolute "
+        "numbers are pessimistic); the ratios to the same-run baselines are what to compare.",
         "",
         "| what | measured | ratio to baseline | notes |",
         "|---|---|---|---|",
