@@ -4,9 +4,10 @@
 Both are measured in the same run on the same scene and number of
 instances: (a) raw ``mujoco.rollout`` stepping (4 physics steps per control
 step, no policy, no Python per-step work), (b) the environment's rollout
-phase with the policy, (c) the whole training iteration under four update
+phase with the policy, (c) the whole training iteration under five update
 settings (the method's fp32 update on one thread; bf16 autocast for the
-autoencoder; two update threads; fewer autoencoder epochs). Prints
+autoencoder; two update threads; fewer autoencoder epochs; the autoencoder on
+one of PPO's mini-batches per epoch, ``ppo.ae_mini_batches``). Prints
 env-steps/s and the ratios, then the ceiling the networks themselves set:
 multiply-adds per sample of one update at the GEMM rate measured on this
 CPU, against physics core-time per sample. Besides the ratio to (a), each
@@ -113,19 +114,27 @@ def main() -> None:
     alg.transition.clear()
 
     # the same loop under each update setting, side by side (same env, same weights)
-    settings = [  # label, autoencoder epochs, bf16 autoencoder, update threads
-        ("method: AE 5 epochs, fp32, 1 thread", 5, False, 1),
-        ("AE 5 epochs, bf16 AE, 1 thread", 5, True, 1),
-        ("AE 5 epochs, bf16 AE, 2 threads", 5, True, 2),
-        (f"AE {a.ae_epochs} epochs, bf16 AE, 2 threads", a.ae_epochs, True, 2),
+    settings = [  # label, autoencoder epochs, autoencoder mini-batches, bf16 autoencoder, update threads
+        ("method: AE 5 epochs, fp32, 1 thread", 5, 0, False, 1),
+        ("AE 5 epochs, bf16 AE, 1 thread", 5, 0, True, 1),
+        ("AE 5 epochs, bf16 AE, 2 threads", 5, 0, True, 2),
+        (f"AE {a.ae_epochs} epochs, bf16 AE, 2 threads", a.ae_epochs, 0, True, 2),
+        (
+            f"AE {a.ae_epochs} epochs of 1 of {cfg.ppo.num_mini_batches} mini-batches, 2 threads",
+            a.ae_epochs,
+            1,
+            True,
+            2,
+        ),
     ]
     full, share = {}, {}
-    for label, epochs, bf16, threads in settings:
+    for label, epochs, mini_batches, bf16, threads in settings:
         alg.ae_epochs, alg.ae_mixed_precision, alg.update_threads = (
             epochs,
             bf16 and bf16_is_fast("cpu"),
             threads,
         )
+        alg.ae_mini_batches = mini_batches or cfg.ppo.num_mini_batches
         physics_s[0] = 0.0
         t = time.perf_counter()
         runner.learn(a.iterations)

@@ -141,6 +141,7 @@ class M3imicPPO(PPO):
         ae_max_grad_norm: float = 1.0,
         ae_weights: dict | None = None,
         ae_epochs: int | None = None,
+        ae_mini_batches: int = 0,
         update_threads: int | str = 0,
         ae_mixed_precision: bool = False,
         ae_lr_schedule: str = "follow_ppo",
@@ -156,6 +157,8 @@ class M3imicPPO(PPO):
         self.ae_mixed_precision = ae_mixed_precision and bf16_is_fast(self.device)
         #: autoencoder epochs per update (None: as PPO's, the method's setting)
         self.ae_epochs = ae_epochs or self.num_learning_epochs
+        #: autoencoder mini-batches per epoch, each of PPO's size (0: PPO's count, the whole rollout)
+        self.ae_mini_batches = ae_mini_batches or self.num_mini_batches
         #: torch threads during the update (0: leave as is; "auto": the fastest by measurement on a
         #: CPU learner, update_threads.py); rollouts keep the cores for physics
         self.update_threads = update_threads
@@ -237,7 +240,7 @@ class M3imicPPO(PPO):
         count = 0
         for _ in range(self.ae_epochs):
             perm = torch.randperm(n, device=self.device)
-            for i in range(self.num_mini_batches):
+            for i in range(self.ae_mini_batches):
                 idx = perm[i * mb : (i + 1) * mb]
                 with torch.autocast(
                     torch.device(self.device).type,

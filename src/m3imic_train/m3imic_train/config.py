@@ -42,6 +42,9 @@ class PPOConfig:
     #: learning_rate; "fixed": ae_learning_rate throughout (before `loco_v9`; let the latent drift, algorithm.py)
     ae_lr_schedule: str = "follow_ppo"
     ae_epochs: int = 5  # autoencoder passes over each rollout (method: same as PPO epochs)
+    #: autoencoder mini-batches per epoch, each the size of PPO's (0: PPO's count, every sample of the
+    #: rollout, the method); fewer train it on that share of the rollout's samples per update
+    ae_mini_batches: int = 0
     #: torch threads for the update: "auto" (the fastest of 1, 2, 4, ... cores by the measured update
     #: time, re-checked every 20 updates: update_threads.py), or a count (0: as torch_threads)
     update_threads: int | str = "auto"
@@ -54,6 +57,14 @@ class PPOConfig:
         ut = self.update_threads
         if not (ut == "auto" or (isinstance(ut, int) and not isinstance(ut, bool) and ut >= 0)):
             raise ValueError(f"ppo.update_threads: {ut!r} is not 'auto' or a count >= 0")
+        if not (
+            isinstance(self.ae_mini_batches, int)
+            and 0 <= self.ae_mini_batches <= self.num_mini_batches
+        ):
+            raise ValueError(
+                f"ppo.ae_mini_batches: {self.ae_mini_batches!r} is not a count from 0 to "
+                f"ppo.num_mini_batches ({self.num_mini_batches})"
+            )
         if self.ae_lr_schedule not in ("follow_ppo", "fixed"):
             raise ValueError(
                 f"ppo.ae_lr_schedule: {self.ae_lr_schedule!r} is not 'follow_ppo' or 'fixed'"
@@ -123,6 +134,7 @@ class TrainConfig:
                 "ae_learning_rate": p.ae_learning_rate,
                 "ae_lr_schedule": p.ae_lr_schedule,
                 "ae_epochs": p.ae_epochs,
+                "ae_mini_batches": p.ae_mini_batches,
                 "update_threads": p.update_threads,
                 "ae_mixed_precision": p.ae_mixed_precision,
             },

@@ -509,6 +509,38 @@ def test_autoencoder_gradients_do_not_reach_the_next_ppo_clip(tmp_path):
     env.close()
 
 
+@pytest.mark.parametrize("ae_mini_batches, steps", [(0, 2), (1, 1)])
+def test_autoencoder_trains_on_the_asked_share_of_the_rollout(tmp_path, ae_mini_batches, steps):
+    """``ppo.ae_mini_batches`` of PPO's mini-batches per epoch: 0 (the method) is all of them."""
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg = _cfg(ds, tmp_path / "run", 1)  # PPO: 1 epoch of 2 mini-batches
+    cfg.ppo.ae_epochs = 1
+    cfg.ppo.ae_mini_batches = ae_mini_batches
+    env, _ = train.build(cfg)
+    alg = train.M3imicRunner(env, cfg, None).alg
+    obs = env.get_observations()
+    with torch.inference_mode():
+        for _ in range(cfg.ppo.num_steps_per_env):
+            obs, rew, dones, extras = env.step(alg.act(obs))
+            alg.process_env_step(obs, rew, dones, extras)
+        alg.compute_returns(obs)
+    alg.update()
+    adam_steps = {float(s["step"]) for s in alg.ae_optimizer.state.values()}
+    assert adam_steps == {float(steps)}
+    env.close()
+
+
+def test_more_autoencoder_mini_batches_than_ppo_has_are_refused(tmp_path, capsys):
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg_file = tmp_path / "cfg.yaml"
+    _cfg(ds, tmp_path / "run", 1).to_yaml(cfg_file)
+    assert train.main(["--config", str(cfg_file), "--set", "ppo.ae_mini_batches=3"]) == 2
+    assert "ppo.ae_mini_batches: 3 is not a count from 0 to ppo.num_mini_batches (2)" in (
+        capsys.readouterr().err
+    )
+    assert not (tmp_path / "run").exists()
+
+
 def test_bf16_is_used_only_where_it_measures_faster():
     from m3imic_train.algorithm import bf16_is_fast
 
