@@ -487,11 +487,8 @@ def test_unknown_autoencoder_rate_schedule_is_refused(tmp_path, capsys):
     assert not (tmp_path / "run").exists()
 
 
-def test_autoencoder_gradients_do_not_reach_the_next_ppo_clip(tmp_path):
-    """The encoders are actor submodules and PPO's optimizer never zeroes them: gradients left by the
-    autoencoder update would count in rsl-rl's norm clip over actor.parameters() and shrink PPO's step."""
-    ds = make_tiny_dataset(tmp_path / "ds")
-    cfg = _cfg(ds, tmp_path / "run", 1)
+def _one_update(cfg):
+    """The env and algorithm of ``cfg`` after one rollout and one update."""
     env, _ = train.build(cfg)
     alg = train.M3imicRunner(env, cfg, None).alg
     obs = env.get_observations()
@@ -501,6 +498,15 @@ def test_autoencoder_gradients_do_not_reach_the_next_ppo_clip(tmp_path):
             alg.process_env_step(obs, rew, dones, extras)
         alg.compute_returns(obs)
     alg.update()
+    return env, alg
+
+
+def test_autoencoder_gradients_do_not_reach_the_next_ppo_clip(tmp_path):
+    """The encoders are actor submodules and PPO's optimizer never zeroes them: gradients left by the
+    autoencoder update would count in rsl-rl's norm clip over actor.parameters() and shrink PPO's step."""
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg = _cfg(ds, tmp_path / "run", 1)
+    env, alg = _one_update(cfg)
     ae_ids = {id(p) for p in alg.ae.parameters()}
     assert ae_ids <= {
         id(p) for p in alg.actor.parameters()
@@ -516,15 +522,7 @@ def test_autoencoder_trains_on_the_asked_share_of_the_rollout(tmp_path, ae_mini_
     cfg = _cfg(ds, tmp_path / "run", 1)  # PPO: 1 epoch of 2 mini-batches
     cfg.ppo.ae_epochs = 1
     cfg.ppo.ae_mini_batches = ae_mini_batches
-    env, _ = train.build(cfg)
-    alg = train.M3imicRunner(env, cfg, None).alg
-    obs = env.get_observations()
-    with torch.inference_mode():
-        for _ in range(cfg.ppo.num_steps_per_env):
-            obs, rew, dones, extras = env.step(alg.act(obs))
-            alg.process_env_step(obs, rew, dones, extras)
-        alg.compute_returns(obs)
-    alg.update()
+    env, alg = _one_update(cfg)
     adam_steps = {float(s["step"]) for s in alg.ae_optimizer.state.values()}
     assert adam_steps == {float(steps)}
     env.close()
