@@ -110,18 +110,24 @@ from pathlib import Path
 from m3imic_train.curves import read_scalars
 run, out, n, dry = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
 s = read_scalars(run)
-its, fps = s.get("Perf/total_fps", ([], []))
+
+
+def values(tag):  # read_scalars gives (iterations, values) arrays
+    return [float(v) for v in s.get(tag, ([], []))[1]]
+
+
+fps = values("Perf/total_fps")
 steady = fps[1:] or fps  # the first iteration compiles warp's kernels
 rec = {
     "num_envs": 4 if dry else n,
-    "iterations": len(its),
+    "iterations": len(fps),
     "env_steps_per_s": fps,
-    "collection_s": s.get("Perf/collection_time", ([], []))[1],
-    "learning_s": s.get("Perf/learning_time", ([], []))[1],
+    "collection_s": values("Perf/collection_time"),
+    "learning_s": values("Perf/learning_time"),
     "mean_env_steps_per_s_after_first": sum(steady) / len(steady) if steady else None,
 }
 out.write_text(json.dumps(rec, indent=1))
-print(f"throughput: {rec['mean_env_steps_per_s_after_first']} env-steps/s over {len(its)} iterations")
+print(f"throughput: {rec['mean_env_steps_per_s_after_first']} env-steps/s over {len(fps)} iterations")
 EOF
 du -h "$OUTDIR"/* | tee -a "$OUTDIR/setup.log"
 big="$(find "$OUTDIR" -type f -size +16M)"
