@@ -354,7 +354,8 @@ def main() -> int:
     for name, out, dt, rc in raw:
         md += ["", f"### {name} (exit {rc}, {dt:.0f} s)", "", "```", out.strip()[-6000:], "```"]
     kept = kept_sections(a.out.read_text()) if a.out.is_file() else []
-    md[md.index("## Raw output") : md.index("## Raw output")] = kept
+    at = md.index(RAW_OUTPUT)
+    md[at:at] = kept
     write_atomically(a.out, "\n".join(md) + "\n")
     print(f"[run_all] wrote {a.out}")
     return 0 if all(r[3] == 0 for r in raw) else 1
