@@ -2,7 +2,7 @@ dataset: data/m3imic_dataset
 split: train
 clips: []
 max_clips: 0
-run_dir: runs/general_v4
+run_dir: runs/general_v8
 iterations: 20000
 save_interval: 10
 keep_last: 10
@@ -72,7 +72,7 @@ env:
     body_orientation: 0.4
     body_lin_vel: 1.0
     body_ang_vel: 3.14
-    anchor_position: 0.3
+    anchor_position: 1.0
     end_effector_height: 0.1
 ppo:
   num_steps_per_env: 24
@@ -92,6 +92,7 @@ ppo:
   ae_learning_rate: 0.001
   ae_lr_schedule: follow_ppo
   ae_epochs: 1
+  ae_mini_batches: 0
   update_threads: auto
   warm_start_lr_ramp: 50
   ae_mixed_precision: true
