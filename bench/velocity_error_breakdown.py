@@ -28,8 +28,7 @@ import torch
 from m3imic_core import artifact, robot
 from m3imic_core import tracking_metrics as tm
 from m3imic_train.env import M3imicEnv
-from m3imic_train.env_config import EnvConfig
-from m3imic_train.evaluate import OBS_GROUP
+from m3imic_train.evaluate import OBS_GROUP, evaluation_env_config
 from m3imic_train.motion_library import MotionLibrary
 
 #: hip pitch and knee of both legs: the joints whose swing sets the step length
@@ -59,10 +58,9 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=250)
     a = ap.parse_args()
 
-    policy, _ = artifact.load_artifact(a.policy)
+    policy, meta = artifact.load_artifact(a.policy)
     lib = MotionLibrary.from_folder(a.dataset, split=a.split, names=a.clips or None)
-    cfg = EnvConfig().evaluation()
-    cfg.num_envs, cfg.seed = a.num_envs, 1
+    cfg = evaluation_env_config(meta, a.num_envs, seed=1)
     env = M3imicEnv(cfg, lib)
     v, r, alive, gait = [], [], [], []
     active = torch.ones(a.num_envs, dtype=torch.bool)

@@ -279,7 +279,7 @@ def test_targets_are_clamped_to_the_range_the_artifact_was_trained_with(tmp_path
     from m3imic_controller.testing import make_test_artifact
 
     far = np.full(robot.NUM_JOINTS, 1e3)  # every target past its limit
-    for limits in ("soft", "hard"):
+    for limits in ("soft", "hard", "effort"):
         r = PolicyRunner.load(
             make_test_artifact(tmp_path / f"{limits}.safetensors", target_limits=limits)
         )

@@ -200,11 +200,18 @@ SOFT_LIMIT_FACTOR = 0.9
 _mid = JOINT_LIMITS.mean(axis=1)
 _half = 0.5 * (JOINT_LIMITS[:, 1] - JOINT_LIMITS[:, 0]) * SOFT_LIMIT_FACTOR
 SOFT_JOINT_LIMITS = np.stack([_mid - _half, _mid + _half], axis=1)  # (29, 2) rad
+#: The joint range widened on each side by effort / kp: a target that far past a limit asks the PD
+#: for its full effort at the limit, so anywhere in the range a robot at rest can get the whole
+#: actuator torque either way, as with no clamp (the method's and BeyondMimic's choice), while the
+#: target stays bounded.
+EFFORT_TARGET_LIMITS = JOINT_LIMITS + np.stack([-EFFORT_LIMIT / KP, EFFORT_LIMIT / KP], axis=1)
 #: Ranges position targets are clamped to, by name: training clamps to one (``env.target_limits``)
 #: and writes its name into the artifact (``commands.target_limits``); the policy node clamps to the
 #: same. "soft" caps the PD torque toward a limit at kp·(q_soft − q) (about 18 N·m of the ankle
-#: pitch's 50 near its limit); "hard" leaves the whole joint range to the policy.
-TARGET_LIMITS = {"soft": SOFT_JOINT_LIMITS, "hard": JOINT_LIMITS}
+#: pitch's 50 near its limit); "hard" at kp·(q_hard − q) (the waist pitch, kp 28.5 and ±0.52 rad,
+#: gets at most 15 of its 50 N·m upright, where a leaning dance needs up to 40); "effort" leaves
+#: the actuator's force range as the only bound (``bench/reference_feasibility.py``).
+TARGET_LIMITS = {"soft": SOFT_JOINT_LIMITS, "hard": JOINT_LIMITS, "effort": EFFORT_TARGET_LIMITS}
 
 # --------------------------------------------------------------------------
 # Default (knees bent) pose.

@@ -61,6 +61,29 @@ def test_actuators_carry_gains_and_effort_limits(model):
         assert model.joint(name).armature[0] == pytest.approx(robot.ARMATURE[i])
 
 
+def _actuator_force_at(model, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+    d = mujoco.MjData(model)
+    d.qpos[7:], d.ctrl[:] = q, target
+    mujoco.mj_forward(model, d)
+    return d.actuator_force.copy()
+
+
+def test_effort_target_range_leaves_the_whole_force_range_at_rest(model):
+    """Targets clamped to the "effort" range get the actuator's full torque toward either limit from
+    anywhere in the joint range; clamped to the "hard" range they get kp (q_hard - q): at a limit,
+    none, and the upright waist pitch (kp 28.5, +-0.52 rad) less than a third of its 50 N m."""
+    lo, hi = robot.JOINT_LIMITS.T
+    eff_lo, eff_hi = robot.TARGET_LIMITS["effort"].T
+    for q in (lo, hi, 0.5 * (lo + hi)):
+        np.testing.assert_allclose(_actuator_force_at(model, q, eff_hi), robot.EFFORT_LIMIT)
+        np.testing.assert_allclose(_actuator_force_at(model, q, eff_lo), -robot.EFFORT_LIMIT)
+    np.testing.assert_allclose(_actuator_force_at(model, hi, hi), 0.0, atol=1e-9)
+    w = robot.JOINT_NAMES.index("waist_pitch_joint")
+    upright = np.clip(robot.DEFAULT_JOINT_POS, lo, hi)
+    upright[w] = 0.0
+    assert _actuator_force_at(model, upright, hi)[w] < robot.EFFORT_LIMIT[w] / 3
+
+
 def test_bodies_exist(model):
     for b in robot.TRACKED_BODIES + robot.END_EFFECTOR_BODIES:
         assert mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, b) > 0, b

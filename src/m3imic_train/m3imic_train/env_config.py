@@ -66,7 +66,8 @@ class EnvConfig:
     #: action -> target map; off only to reproduce the first locomotion runs)
     clamp_targets: bool = True
     #: to which range (``robot.TARGET_LIMITS``): "soft" (90 % of the joint range: caps the torque
-    #: toward a limit) or "hard"; the artifact records it and the policy node clamps to the same
+    #: toward a limit), "hard" (the joint range) or "effort" (the range widened by effort / kp: the
+    #: force range alone bounds the torque); the artifact records it and the node clamps to the same
     target_limits: str = "soft"
     #: the actor's proprioception carries the reference root's motion over the window (the option
     #: beyond the method, ``m3imic_core.layout``); the artifact records it and the node builds it

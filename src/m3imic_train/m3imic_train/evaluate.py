@@ -257,6 +257,19 @@ def even_segments(num_segments: int, n: int, seed: int) -> torch.Tensor:
     )
 
 
+def evaluation_env_config(
+    meta: dict, num_envs: int, seed: int, base_cfg: EnvConfig | None = None
+) -> EnvConfig:
+    """The evaluation env (curriculum, randomisation and noise off) for an artifact: its target
+    clamp and observations come from the artifact's metadata, so a policy is never run on inputs it
+    was not trained with."""
+    cfg = (base_cfg or EnvConfig()).evaluation()
+    cfg.num_envs, cfg.seed = num_envs, seed
+    cfg.target_limits = artifact.target_limits(meta)
+    cfg.reference_root_motion = layout.reference_root_motion_of(meta)
+    return cfg
+
+
 def evaluate(
     policy_path: str | Path,
     dataset: str | Path,
@@ -299,12 +312,7 @@ def evaluate(
         )
         results["splits"][split] = {"clips": lib.num_clips, "per_clip": {}}
         for modality in modalities:
-            cfg = (base_cfg or EnvConfig()).evaluation()
-            cfg.num_envs, cfg.seed = num_envs, seed
-            cfg.target_limits = artifact.target_limits(
-                meta
-            )  # the clamp the policy was trained with
-            cfg.reference_root_motion = layout.reference_root_motion_of(meta)  # its observations
+            cfg = evaluation_env_config(meta, num_envs, seed, base_cfg)
             cfg.reset_noise.still = 1.0 if from_still else 0.0
             if success == "paper":  # the 45 deg criterion alone
                 cfg.terminations = terms.TerminationConfig(

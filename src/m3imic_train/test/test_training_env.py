@@ -262,7 +262,9 @@ def test_dataset_errors(tmp_path):
         MotionLibrary.from_folder(tmp_path, split="test")
 
 
-@pytest.mark.parametrize("clamp, limits", [(True, "soft"), (True, "hard"), (False, "soft")])
+@pytest.mark.parametrize(
+    "clamp, limits", [(True, "soft"), (True, "hard"), (True, "effort"), (False, "soft")]
+)
 def test_targets_are_clamped_to_the_configured_limits_as_the_node_does(tmp_path, clamp, limits):
     lib = MotionLibrary.from_folder(make_tiny_dataset(tmp_path / "ds"), split=None)
     cfg = EnvConfig(num_envs=2, nthread=1).evaluation()
