@@ -13,7 +13,8 @@ E-stop latch file) on a ROS domain of its own, then repeats a one-minute cycle:
   ``/joint_states`` between the sim's valid ones;
 * 40 s ``kill -9`` of the policy node, restarted 2 s later (it must come back to TRACKING).
 
-Every ``/joint_command`` is checked (finite; with kp > 0 targets within the soft limits) and
+Every ``/joint_command`` is checked (finite; with kp > 0 targets within the range the
+``policy_node`` clamps to, the artifact's ``commands.target_limits``) and
 every entry into DAMPING is recorded with its reason. A trip of a settled node (more than 5 s
 after it first reported TRACKING) is *spurious*: nothing injected asks for DAMPING (a malformed
 message must be dropped, not trip the robot); the report counts those during a flood and those
@@ -90,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     from m3imic_bringup.ros_domain import DomainLease, isolated_env
     from m3imic_bringup.stack import NodeProcess
     from m3imic_controller import testing
-    from m3imic_core import motion, robot
+    from m3imic_controller.policy_runner import resolve_policy_path
+    from m3imic_core import artifact, motion, robot
     from m3imic_msgs.msg import (
         EndEffectorReference,
         HumanPoseReference,
@@ -104,7 +106,6 @@ def main(argv: list[str] | None = None) -> int:
     lease = DomainLease()
     env = isolated_env(lease.domain_id)
     os.environ.update(env)  # this process joins the same domain
-    lo, hi = robot.SOFT_JOINT_LIMITS[:, 0], robot.SOFT_JOINT_LIMITS[:, 1]
     policy_params = {
         "modality": "robot",
         "auto_enable": True,
@@ -116,6 +117,10 @@ def main(argv: list[str] | None = None) -> int:
         if not sep or not name:
             ap.error(f"--policy-param {item!r}: want NAME:=VALUE")
         policy_params[name] = yaml.safe_load(value)  # 10 -> int, 0.5 -> float, true -> bool
+    # a command is out of range outside the range the node clamps to: the artifact's own
+    meta = artifact.read_metadata(resolve_policy_path(str(policy_params.get("policy", ""))))
+    limits = artifact.target_limits(meta)
+    lo, hi = robot.TARGET_LIMITS[limits][:, 0], robot.TARGET_LIMITS[limits][:, 1]
     sim_prio = a.sim_priority or a.realtime_priority
     sim_prefix: tuple[str, ...] = ("chrt", "-f", str(sim_prio)) if sim_prio else ()
     if a.realtime_priority:
@@ -319,7 +324,7 @@ def main(argv: list[str] | None = None) -> int:
             *(f"| malformed messages tried, {k} | {v} |" for k, v in sorted(tried.items())),
             f"| faults injected: policy node kill -9 + restart | {stats['policy_kills']} |",
             f"| joint commands checked | {stats['commands']} |",
-            f"| commands non-finite or outside the soft limits with kp > 0 | {stats['violations']} |",
+            f"| commands non-finite or outside the {limits} target limits with kp > 0 | {stats['violations']} |",
             f"| DAMPING entries (all) | {len(trips)} |",
             f"| spurious trips during a flood (or {FLOOD_AFTER_S:g} s after), node settled | {len(settled) - len(steady)} |",
             f"| spurious trips outside floods, node settled | {len(steady)} |",

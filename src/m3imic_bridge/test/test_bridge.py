@@ -167,7 +167,7 @@ def test_temperature_cutout():
     [
         ({"position": [float("nan")] * 29}, "not finite"),
         ({"kp": (robot.KP * 6).tolist()}, "outside"),
-        ({"position": (robot.JOINT_LIMITS[:, 1] + 0.2).tolist()}, "hard limits"),
+        ({"position": (robot.TARGET_LIMITS["effort"][:, 1] + 0.2).tolist()}, "hard limits"),
         ({"velocity": [0.0] * 28}, "has 28 values"),
     ],
 )

@@ -21,11 +21,13 @@ from m3imic_core import robot
 #: gains above these are refused as absurd (5x the nominal ones)
 MAX_KP = 5.0 * robot.KP
 MAX_KD = 5.0 * robot.KD
-#: how far past the hard joint limits a position target may lie (rad): PD toward a target beyond
-#: the mechanical stop drives the joint into it at full torque
+#: how far past the widest range targets are clamped to (``robot.TARGET_LIMITS["effort"]``: the
+#: hard limits widened by effort / kp) a position target may lie (rad). A target that far past a
+#: mechanical stop already asks the PD for its full effort at the stop; one further asks nothing a
+#: policy needs, and is refused as absurd
 POSITION_MARGIN = 0.1
-POSITION_MIN = robot.JOINT_LIMITS[:, 0] - POSITION_MARGIN
-POSITION_MAX = robot.JOINT_LIMITS[:, 1] + POSITION_MARGIN
+POSITION_MIN = robot.TARGET_LIMITS["effort"][:, 0] - POSITION_MARGIN
+POSITION_MAX = robot.TARGET_LIMITS["effort"][:, 1] + POSITION_MARGIN
 #: a velocity target beyond the motors' own limit is refused
 MAX_VELOCITY = robot.VELOCITY_LIMIT
 
@@ -69,7 +71,7 @@ class CommandError(ValueError):
 
 def validate_command(cmd: JointCommand) -> None:
     """Raise :class:`CommandError` for wrong lengths, non-finite values, absurd gains, position targets
-    past the hard limits (+ :data:`POSITION_MARGIN`), velocity targets past the motors' limits or
+    past :data:`POSITION_MIN` / :data:`POSITION_MAX`, velocity targets past the motors' limits or
     feed-forward past the effort limits; the message names the field and the joint."""
     n = robot.NUM_JOINTS
     for f in ("position", "velocity", "effort", "kp", "kd"):
@@ -98,7 +100,7 @@ def validate_command(cmd: JointCommand) -> None:
             raise CommandError(
                 f"field '{f}' = {a[j]:.3g} {unit} for joint {robot.JOINT_NAMES[j]} is outside "
                 f"[{lo[j]:.3g}, {hi[j]:.3g}]"
-                + (" (hard limits + margin)" if f == "position" else "")
+                + (" (hard limits + effort / kp + margin)" if f == "position" else "")
             )
     bad = np.flatnonzero(np.abs(cmd.effort) > robot.EFFORT_LIMIT)
     if bad.size:

@@ -111,7 +111,7 @@ def test_command_validation_names_the_problem():
     "field, joint, value, words",
     [
         ("position", 0, 1e30, "position' = 1e+30 rad for joint left_hip_pitch_joint is outside"),
-        ("position", 3, robot.JOINT_LIMITS[3, 1] + 5.0, "hard limits + margin"),
+        ("position", 3, robot.JOINT_LIMITS[3, 1] + 5.0, "hard limits + effort / kp + margin"),
         ("velocity", 5, 1e30, "velocity' = 1e+30 rad/s for joint left_ankle_roll_joint"),
         ("effort", 0, -1e4, "effort"),
     ],
@@ -124,8 +124,8 @@ def test_finite_but_absurd_commands_are_refused(field, joint, value, words):
         pd.validate_command(bad)
     edge = pd.JointCommand.hold()
     edge.position[:] = (
-        robot.JOINT_LIMITS[:, 1] + 0.5 * pd.POSITION_MARGIN
-    )  # within the margin: accepted
+        robot.TARGET_LIMITS["effort"][:, 1] + 0.5 * pd.POSITION_MARGIN
+    )  # every range the node clamps to, and within the margin past it: accepted
     edge.velocity[:] = -robot.VELOCITY_LIMIT
     pd.validate_command(edge)
 
