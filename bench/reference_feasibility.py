@@ -191,6 +191,11 @@ def main() -> int:
     ap.add_argument("--policy", help="an exported artifact: also run its failure anatomy")
     ap.add_argument("--num-envs", type=int, default=512)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument(
+        "--clamp",
+        choices=sorted(robot.TARGET_LIMITS),
+        help="judge the frames before each failure by this target range (default: the artifact's)",
+    )
     a = ap.parse_args()
     lib = MotionLibrary.from_folder(
         a.dataset, split=None if a.split == "all" else a.split, names=a.clips or None
@@ -201,8 +206,9 @@ def main() -> int:
     if a.policy:
         policy, meta = artifact.load_artifact(a.policy)
         limits = artifact.target_limits(meta)
-        by_clamp = bad[limits] if limits in bad else infeasible_frames(lib, tau, limits)
-        print(f"\n{a.policy} (targets clamped to {limits!r}):")
+        judged = a.clamp or limits
+        by_clamp = bad[judged] if judged in bad else infeasible_frames(lib, tau, judged)
+        print(f"\n{a.policy} (targets clamped to {limits!r}; frames judged by {judged!r}):")
         failure_anatomy(policy, meta, lib, by_clamp, a.num_envs, a.seed)
     return 0
 
