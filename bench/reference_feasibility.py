@@ -38,11 +38,20 @@ from m3imic_train.env import M3imicEnv
 from m3imic_train.evaluate import OBS_GROUP, category_of, evaluation_env_config, even_segments
 from m3imic_train.motion_library import MotionLibrary
 
+
 #: joint groups whose torques mj_inverse gives exactly (no foot contact acts on them)
+def _joints(side: str, parts: tuple[str, ...]) -> list[int]:
+    return [
+        i
+        for i, n in enumerate(robot.JOINT_NAMES)
+        if n.startswith(side) and any(p in n for p in parts)
+    ]
+
+
 GROUPS = {
-    "waist": [i for i, n in enumerate(robot.JOINT_NAMES) if n.startswith("waist")],
-    "left arm": [robot.JOINT_NAMES.index(f"left_{j}_joint") for j in robot._ARM],
-    "right arm": [robot.JOINT_NAMES.index(f"right_{j}_joint") for j in robot._ARM],
+    "waist": _joints("waist", ("waist",)),
+    "left arm": _joints("left_", ("shoulder", "elbow", "wrist")),
+    "right arm": _joints("right_", ("shoulder", "elbow", "wrist")),
 }
 #: the side's arm and the waist carry a wrist; the termination bodies in their order
 BODY_GROUPS = {
@@ -75,7 +84,7 @@ def required_torque(lib: MotionLibrary, model: mujoco.MjModel) -> np.ndarray:
     qacc = np.zeros_like(qvel)
     for start, length in zip(lib.clip_start.tolist(), lib.clip_len.tolist()):
         sl = slice(start, start + length)
-        w = min(7, length - (1 - length % 2))
+        w = min(7, length if length % 2 else length - 1)  # an odd window that fits the clip
         if w >= 3:
             qacc[sl] = savgol_filter(qvel[sl], w, 2, deriv=1, delta=dt, axis=0)
     # no constraints: qfrc_inverse is then M qacc + bias - passive, what the joints must supply;
