@@ -49,15 +49,14 @@ def training_env_run(
     import torch
 
     from m3imic_train.env import M3imicEnv
-    from m3imic_train.env_config import EnvConfig
+    from m3imic_train.evaluate import evaluation_env_config
     from m3imic_train.motion_library import ClipArrays, MotionLibrary
 
     policy, meta = artifact.load_artifact(policy_path or artifact.default_artifact_path())
     lib = MotionLibrary([ClipArrays(clip.name, dict(clip.arrays))])
-    cfg = EnvConfig().evaluation()
-    cfg.num_envs, cfg.nthread, cfg.seed = 1, 1, 0
-    cfg.target_limits = artifact.target_limits(meta)  # the node clamps to the same range
-    cfg.reference_root_motion = layout.reference_root_motion_of(meta)
+    # the artifact's target range (the node clamps to the same) and observations
+    cfg = evaluation_env_config(meta, num_envs=1, seed=0)
+    cfg.nthread = 1
     cfg.episode_length_s = clip.duration + 1.0
     env = M3imicEnv(cfg, lib)
     try:
