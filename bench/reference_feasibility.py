@@ -33,13 +33,13 @@ import torch
 from scipy.signal import savgol_filter
 
 from m3imic_core import artifact, robot, scene
+from m3imic_core import torch_rotations as tr
 from m3imic_train import terms
 from m3imic_train.env import M3imicEnv
 from m3imic_train.evaluate import OBS_GROUP, category_of, evaluation_env_config, even_segments
 from m3imic_train.motion_library import MotionLibrary
 
 
-#: joint groups whose torques mj_inverse gives exactly (no foot contact acts on them)
 def _joints(side: str, parts: tuple[str, ...]) -> list[int]:
     return [
         i
@@ -48,6 +48,7 @@ def _joints(side: str, parts: tuple[str, ...]) -> list[int]:
     ]
 
 
+#: joint groups whose torques mj_inverse gives exactly (no foot contact acts on them)
 GROUPS = {
     "waist": _joints("waist", ("waist",)),
     "left arm": _joints("left_", ("shoulder", "elbow", "wrist")),
@@ -64,23 +65,22 @@ AT_LIMIT = 0.01  # rad: a joint this close to its limit rests on its stop
 CLAMPS = ("hard", "effort")  # target ranges compared (robot.TARGET_LIMITS)
 
 
-def required_torque(lib: MotionLibrary, model: mujoco.MjModel) -> np.ndarray:
+def required_torque(lib: MotionLibrary) -> np.ndarray:
     """(F, 29) joint torques (N m) that make the robot follow every reference frame exactly."""
+    model = scene.load_model(visual_meshes=False)
     idx = scene.SceneIndex(model)
     dt = 1.0 / robot.MOTION_FPS
     anchor = robot.TRACKED_BODIES.index(robot.ANCHOR_BODY)
     q = lib.joint_pos.double().numpy()
     qd = lib.joint_vel.double().numpy()
     root_pos, root_quat = lib.root_pos.double().numpy(), lib.root_quat.double().numpy()
-    lin_w = lib.body_lin_vel_w[:, anchor].double().numpy()
-    ang_w = lib.body_ang_vel_w[:, anchor].double().numpy()
     qvel = np.zeros((len(q), model.nv))
     qvel[:, idx.qvel_adr] = qd
-    qvel[:, 0:3] = lin_w
-    for f in range(len(q)):  # the free joint's angular velocity is in the body frame
-        r = np.empty(9)
-        mujoco.mju_quat2Mat(r, root_quat[f])
-        qvel[f, 3:6] = r.reshape(3, 3).T @ ang_w[f]
+    qvel[:, 0:3] = lib.body_lin_vel_w[:, anchor].double().numpy()
+    # the free joint's angular velocity is in the body frame (as the training env resets it)
+    qvel[:, 3:6] = (
+        tr.quat_apply_inverse(lib.root_quat, lib.body_ang_vel_w[:, anchor]).double().numpy()
+    )
     qacc = np.zeros_like(qvel)
     for start, length in zip(lib.clip_start.tolist(), lib.clip_len.tolist()):
         sl = slice(start, start + length)
@@ -209,7 +209,7 @@ def main() -> int:
     lib = MotionLibrary.from_folder(
         a.dataset, split=None if a.split == "all" else a.split, names=a.clips or None
     )
-    tau = required_torque(lib, scene.load_model(visual_meshes=False))
+    tau = required_torque(lib)
     bad = {c: infeasible_frames(lib, tau, c) for c in CLAMPS}
     print_data_table(lib, bad)
     if a.policy:
