@@ -75,6 +75,11 @@ class TeleopConfig:
     video_path: str = ""
     rig: bool = True  # False: a real rig publishes /mocap/poses
     extra_policy_params: dict = field(default_factory=dict)
+    # policy_node state_timeout [s]. On a G1 the operator's nodes run on another computer; here they
+    # start on the robot's cores, and on two cores the start-up of mocap_ee_node and the rig held up
+    # the sim -> bridge -> policy path for 0.2-0.4 s (measured), past the node's 0.25 s default,
+    # which latches DAMPING on the gantry. The real robot keeps the default.
+    state_timeout: float = 1.0
     # the robot's message path: the sim speaks LowCmd / LowState behind g1_bridge_node, which the
     # operator enables while the robot hangs damped, as on a real G1 (bridge README, gantry procedure)
     bridge: bool = False
@@ -92,6 +97,7 @@ def teleop_specs(cfg: TeleopConfig) -> dict[str, tuple[str, str, dict]]:
         "auto_enable": False,
         "ramp_duration": cfg.ramp_duration,
         "use_sim_time": True,
+        "state_timeout": cfg.state_timeout,
     }
     if cfg.policy:
         pol["policy"] = cfg.policy

@@ -160,6 +160,24 @@ def test_node_parameters_per_modality(clip, tmp_path):
         StackConfig(clock_mode="fast")
 
 
+def test_teleop_specs_start_the_gantry_stack_with_the_one_machine_state_timeout():
+    """The teleop stand-in runs the operator's nodes on the robot's cores; its policy takes the
+    wider state timeout (their start-up held the robot path up past the node's default), the
+    rig is optional and the bridge puts the sim behind LowCmd / LowState."""
+    from m3imic_bringup.teleop import TeleopConfig, teleop_specs
+
+    specs = teleop_specs(TeleopConfig(live_mode="delay"))
+    assert list(specs) == ["sim_node", "policy_node", "reference", "rig"]
+    pol = specs["policy_node"][2]
+    assert pol["state_timeout"] == 1.0 and pol["auto_enable"] is False and pol["use_sim_time"]
+    assert specs["sim_node"][2]["clock_mode"] == "realtime" and specs["sim_node"][2]["hold_base"]
+    assert specs["reference"][2]["live_mode"] == "delay"
+    own = teleop_specs(TeleopConfig(rig=False, bridge=True, state_timeout=0.25))
+    assert list(own) == ["sim_node", "bridge", "policy_node", "reference"]
+    assert own["policy_node"][2]["state_timeout"] == 0.25
+    assert own["sim_node"][2]["interface"] == "lowlevel"
+
+
 def test_parity_comparison():
     a = {
         "mpkpe_mm": 100.0,
