@@ -84,6 +84,12 @@ class PolicyRunner:
         )
         self.backend = "torch"
         self.backend_note = ""
+        if layout.anchor_position_error_of(metadata):
+            raise artifact.ArtifactError(
+                f"{source}: trained with the anchor_position_error observation (the reference pelvis "
+                "relative to the robot's), which needs the robot's world position; policy_node takes "
+                "no odometry, so it cannot build that input. Evaluate it with m3imic-eval."
+            )
         self.metadata = metadata
         self.source = source
         #: encode once per window + act per tick; False: forward per tick (tests compare the two)

@@ -43,11 +43,12 @@ def random_policy_weights(
     modality_offset: float = 0.0,
     seed: int = 0,
     reference_root_motion: bool = False,
+    anchor_position_error: bool = False,
 ) -> dict[str, np.ndarray]:
     """A DeployedPolicy state dict with random weights (see the module docstring)."""
     torch.manual_seed(seed)
     z = layout.LATENT_DIM
-    n_p = layout.proprioception_dim(reference_root_motion)
+    n_p = layout.proprioception_dim(reference_root_motion, anchor_position_error)
     w: dict[str, np.ndarray] = {}
     for m, name in zip(layout.MODALITIES, ENCODERS):
         w.update(_linear_stack(name, [layout.WINDOW_DIMS[m], *hidden, z]))
@@ -86,10 +87,16 @@ def make_test_artifact(
     modality_offset: float = 0.0,
     target_limits: str = "soft",
     reference_root_motion: bool = False,
+    anchor_position_error: bool = False,
 ) -> Path:
     """Write a random-weights policy artifact to ``path`` (see module docstring)."""
     weights = random_policy_weights(
-        tuple(hidden), action_gain, modality_offset, seed, reference_root_motion
+        tuple(hidden),
+        action_gain,
+        modality_offset,
+        seed,
+        reference_root_motion,
+        anchor_position_error,
     )
     provenance = {
         "source": "m3imic_controller.testing.make_test_artifact",
@@ -105,6 +112,7 @@ def make_test_artifact(
         normalizer_eps=0.0,
         target_limits=target_limits,
         reference_root_motion=reference_root_motion,
+        anchor_position_error=anchor_position_error,
     )
     return Path(path)
 

@@ -11,6 +11,7 @@ from m3imic_controller.controller import ControllerConfig, PolicyController  # n
 from m3imic_controller.policy_runner import PolicyRunner  # noqa: E402
 from m3imic_controller.state_machine import State  # noqa: E402
 from m3imic_core import robot  # noqa: E402
+from m3imic_core.artifact import ArtifactError  # noqa: E402
 
 DT = 0.02
 NAMES = list(robot.JOINT_NAMES)
@@ -672,6 +673,16 @@ def test_state_age_is_the_older_of_the_newest_joints_and_imu(runner):
     assert ctl.state_age(1.02) == pytest.approx(0.03)
     ctl.on_imu((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), 1.01)
     assert ctl.state_age(1.02) == pytest.approx(0.02)  # the joints are now the older
+
+
+def test_an_artifact_that_needs_the_anchor_position_error_is_refused_by_name(tmp_path):
+    """The option needs the robot's world position, which the node does not take: loading says so
+    rather than feeding the policy a made-up input."""
+    path = testing.make_test_artifact(
+        tmp_path / "p.safetensors", reference_root_motion=True, anchor_position_error=True
+    )
+    with pytest.raises(ArtifactError, match="anchor_position_error.*odometry"):
+        PolicyRunner.load(path)
 
 
 @pytest.mark.parametrize("root_motion", [False, True])

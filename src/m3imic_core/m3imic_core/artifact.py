@@ -52,12 +52,14 @@ class ArtifactError(RuntimeError):
     """The policy file cannot be used; the message says why."""
 
 
-def expected_metadata(reference_root_motion: bool = False) -> dict[str, Any]:
+def expected_metadata(
+    reference_root_motion: bool = False, anchor_position_error: bool = False
+) -> dict[str, Any]:
     """What a compatible artifact must declare (robot facts + layout, of the method's observations
-    or with the reference root motion)."""
+    or with the options beyond it)."""
     return {
         "robot": robot.robot_facts(),
-        "layout": layout.layout_metadata(reference_root_motion),
+        "layout": layout.layout_metadata(reference_root_motion, anchor_position_error),
     }
 
 
@@ -94,7 +96,8 @@ def _diff(expected: Any, actual: Any, path: str, out: list[str], rtol: float = 1
 def fact_differences(meta: dict[str, Any]) -> list[str]:
     """One line per robot fact or layout entry in which ``meta`` differs from this stack (any format)."""
     problems: list[str] = []
-    for key, exp in expected_metadata(layout.reference_root_motion_of(meta)).items():
+    options = layout.reference_root_motion_of(meta), layout.anchor_position_error_of(meta)
+    for key, exp in expected_metadata(*options).items():
         _diff(exp, meta.get(key), key, problems)
     return problems
 
@@ -169,6 +172,7 @@ def save_artifact(
     normalizer_eps: float,
     target_limits: str = "soft",
     reference_root_motion: bool = False,
+    anchor_position_error: bool = False,
 ) -> dict[str, Any]:
     """Write ``weights`` (a DeployedPolicy state dict as float32 arrays) with full metadata, atomically.
 
@@ -184,11 +188,13 @@ def save_artifact(
     arrays = {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in weights.items()}
     # raises LayoutError naming what is wrong
     NumpyPolicy.from_weights(
-        arrays, normalizer_eps, layout.proprioception_dim(reference_root_motion)
+        arrays,
+        normalizer_eps,
+        layout.proprioception_dim(reference_root_motion, anchor_position_error),
     )
     meta = {
         "artifact_version": ARTIFACT_VERSION,
-        **expected_metadata(reference_root_motion),
+        **expected_metadata(reference_root_motion, anchor_position_error),
         "interface": {"methods": list(KNOWN_METHODS)},
         "network": {"normalizer_eps": float(normalizer_eps)},
         "commands": {"target_limits": target_limits},

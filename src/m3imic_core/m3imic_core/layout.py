@@ -26,6 +26,13 @@ and a root-less SMPL-X pose, so nothing the actor sees says how fast the referen
 travels; this term does, for every modality alike. An artifact records which
 layout it was trained with (``reference_root_motion`` in its metadata) and the
 policy node builds that one.
+
+Second option, ``anchor_position_error`` (after the root motion when both are
+chosen): the reference pelvis position relative to the robot's, in the robot
+pelvis frame (3 values), as BeyondMimic's actor sees it. The root motion says how
+fast the reference travels, not how far behind the robot already is; this term
+does. It needs the robot's world position (odometry), which the policy node does
+not take, so the node refuses an artifact trained with it.
 """
 
 from __future__ import annotations
@@ -114,15 +121,25 @@ PROPRIOCEPTION_DIM = sum(s for _, s in PROPRIOCEPTION_TERMS)
 ROOT_MOTION_FRAME_DIM = 4
 #: the optional proprioception term (``reference_root_motion``), appended after the method's
 ROOT_MOTION_TERM = ("reference_root_motion", HORIZON * ROOT_MOTION_FRAME_DIM)
+#: the second optional term (``anchor_position_error``): reference pelvis - robot pelvis, robot frame (m)
+ANCHOR_ERROR_TERM = ("anchor_position_error", 3)
 
 
-def proprioception_terms(reference_root_motion: bool = False) -> tuple[tuple[str, int], ...]:
-    """The actor's proprioception terms: the method's, plus the reference root motion if chosen."""
-    return PROPRIOCEPTION_TERMS + ((ROOT_MOTION_TERM,) if reference_root_motion else ())
+def proprioception_terms(
+    reference_root_motion: bool = False, anchor_position_error: bool = False
+) -> tuple[tuple[str, int], ...]:
+    """The actor's proprioception terms: the method's, then each chosen option in this order."""
+    return (
+        PROPRIOCEPTION_TERMS
+        + ((ROOT_MOTION_TERM,) if reference_root_motion else ())
+        + ((ANCHOR_ERROR_TERM,) if anchor_position_error else ())
+    )
 
 
-def proprioception_dim(reference_root_motion: bool = False) -> int:
-    return sum(s for _, s in proprioception_terms(reference_root_motion))
+def proprioception_dim(
+    reference_root_motion: bool = False, anchor_position_error: bool = False
+) -> int:
+    return sum(s for _, s in proprioception_terms(reference_root_motion, anchor_position_error))
 
 
 #: (name, size) in order — privileged critic observation, 231 values
@@ -151,6 +168,8 @@ PROPRIOCEPTION_NOISE = {
     "last_action": 0.0,
     # a live source differences noisy poses; BeyondMimic's base-velocity noise is +/-0.5 m/s
     "reference_root_motion": 0.1,
+    # BeyondMimic's anchor-position noise: an odometry estimate is no better than this
+    "anchor_position_error": 0.25,
 }
 
 
@@ -162,11 +181,13 @@ def term_slices(terms: tuple[tuple[str, int], ...]) -> dict[str, slice]:
     return out
 
 
-def layout_metadata(reference_root_motion: bool = False) -> dict:
+def layout_metadata(
+    reference_root_motion: bool = False, anchor_position_error: bool = False
+) -> dict:
     """The layout as plain data, stored in and checked against exported policies.
 
-    ``reference_root_motion`` appears only when chosen, so artifacts of the method's layout (all
-    those written before the option existed) read the same as before.
+    An option's flag appears only when chosen, so artifacts of the method's layout (all those
+    written before the options existed) read the same as before.
     """
     meta = {
         "horizon": HORIZON,
@@ -178,21 +199,34 @@ def layout_metadata(reference_root_motion: bool = False) -> dict:
         "modalities": list(MODALITIES),
         "frame_dims": dict(FRAME_DIMS),
         "window_dims": dict(WINDOW_DIMS),
-        "proprioception_terms": [list(t) for t in proprioception_terms(reference_root_motion)],
+        "proprioception_terms": [
+            list(t) for t in proprioception_terms(reference_root_motion, anchor_position_error)
+        ],
         "smplx_body_joints": list(SMPLX_BODY_JOINTS),
         "end_effector_bodies": list(robot.END_EFFECTOR_BODIES),
     }
     if reference_root_motion:
         meta["reference_root_motion"] = True
+    if anchor_position_error:
+        meta["anchor_position_error"] = True
     return meta
+
+
+def _option_of(meta: dict, name: str) -> bool:
+    lay = meta.get("layout")
+    return isinstance(lay, dict) and lay.get(name) is True
 
 
 def reference_root_motion_of(meta: dict) -> bool:
     """Whether an artifact's metadata (the whole of it) declares the root-motion layout."""
-    lay = meta.get("layout")
-    return isinstance(lay, dict) and lay.get("reference_root_motion") is True
+    return _option_of(meta, "reference_root_motion")
+
+
+def anchor_position_error_of(meta: dict) -> bool:
+    """Whether an artifact's metadata declares the anchor-position-error term."""
+    return _option_of(meta, "anchor_position_error")
 
 
 def proprioception_dim_of(meta: dict) -> int:
-    """The proprioception size an artifact's network takes (96, or 136 with the root motion)."""
-    return proprioception_dim(reference_root_motion_of(meta))
+    """The proprioception size an artifact's network takes (96; +40 root motion; +3 anchor error)."""
+    return proprioception_dim(reference_root_motion_of(meta), anchor_position_error_of(meta))

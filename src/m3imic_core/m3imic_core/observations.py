@@ -154,14 +154,23 @@ def proprioception_numpy(
 
 
 def proprioception_noise_scale(
-    dtype=torch.float32, reference_root_motion: bool = False
+    dtype=torch.float32, reference_root_motion: bool = False, anchor_position_error: bool = False
 ) -> torch.Tensor:
-    """(96,) (136 with the reference root motion) half-widths of the uniform observation noise."""
+    """(96,) (+40 root motion, +3 anchor error) half-widths of the uniform observation noise."""
     parts = [
         torch.full((size,), layout.PROPRIOCEPTION_NOISE[name], dtype=dtype)
-        for name, size in layout.proprioception_terms(reference_root_motion)
+        for name, size in layout.proprioception_terms(reference_root_motion, anchor_position_error)
     ]
     return torch.cat(parts)
+
+
+def anchor_position_error(
+    robot_root_pos_w: torch.Tensor, robot_root_quat_w: torch.Tensor, ref_root_pos_w: torch.Tensor
+) -> torch.Tensor:
+    """(B, 3) the reference pelvis relative to the robot's, in the robot pelvis frame: how far
+    behind (or beside) the reference the robot is. The critic's first term; the actor's with the
+    ``anchor_position_error`` option."""
+    return tr.quat_apply_inverse(robot_root_quat_w, ref_root_pos_w - robot_root_pos_w)
 
 
 def privileged(
@@ -179,7 +188,7 @@ def privileged(
 ) -> torch.Tensor:
     """The critic's 231 privileged values, in ``layout.PRIVILEGED_TERMS`` order."""
     B = robot_root_pos_w.shape[0]
-    anchor_err = tr.quat_apply_inverse(robot_root_quat_w, ref_root_pos_w - robot_root_pos_w)
+    anchor_err = anchor_position_error(robot_root_pos_w, robot_root_quat_w, ref_root_pos_w)
     bpos, bquat = to_root_frame(body_pos_w, body_quat_w, robot_root_pos_w, robot_root_quat_w)
     return torch.cat(
         [

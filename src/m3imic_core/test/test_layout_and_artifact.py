@@ -1,6 +1,7 @@
 """Observation layout sizes, shared observation terms, the policy artifact."""
 
 import hashlib
+import math
 import pathlib
 import pickle
 
@@ -262,6 +263,39 @@ def test_the_root_motion_layout_is_declared_and_refused_where_it_does_not_fit(tm
     meta["layout"]["proprioception_terms"] = meta["layout"]["proprioception_terms"][:-1]
     with pytest.raises(artifact.ArtifactError, match="proprioception_terms"):
         artifact.validate_metadata(meta, "rm")
+
+
+def test_the_anchor_error_option_follows_the_root_motion_and_is_declared(tmp_path):
+    terms = [n for n, _ in layout.proprioception_terms(True, True)]
+    assert terms[-2:] == ["reference_root_motion", "anchor_position_error"]
+    assert (
+        layout.proprioception_dim(True, True) == 139
+        and layout.proprioception_dim(False, True) == 99
+    )
+    assert "anchor_position_error" not in layout.layout_metadata(True)
+    meta = artifact.save_artifact(
+        tmp_path / "ae.safetensors",
+        _weights(proprio_dim=139),
+        {},
+        0.01,
+        reference_root_motion=True,
+        anchor_position_error=True,
+    )
+    assert layout.anchor_position_error_of(meta) and layout.proprioception_dim_of(meta) == 139
+    assert artifact.fact_differences(meta) == []
+    net, _ = artifact.load_artifact(tmp_path / "ae.safetensors", backend="numpy")
+    assert net.proprio_dim == 139
+    # the flag without its term in the list (or the list without the flag) is a mismatch
+    meta["layout"].pop("anchor_position_error")
+    assert any("proprioception_terms" in d for d in artifact.fact_differences(meta))
+
+
+def test_the_anchor_position_error_is_the_reference_pelvis_in_the_robot_pelvis_frame():
+    yaw90 = torch.tensor([[math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4)]])  # wxyz
+    robot_pos = torch.tensor([[1.0, 2.0, 0.8]])
+    ref_pos = torch.tensor([[1.0, 3.0, 0.8]])  # 1 m along world +y: ahead of a robot facing +y
+    err = observations.anchor_position_error(robot_pos, yaw90, ref_pos)
+    torch.testing.assert_close(err, torch.tensor([[1.0, 0.0, 0.0]]), atol=1e-6, rtol=0)
 
 
 def test_root_motion_is_the_velocity_in_the_pelvis_frame_and_the_yaw_rate():

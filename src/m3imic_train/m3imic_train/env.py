@@ -10,7 +10,8 @@ runs, and returned as an rsl-rl ``TensorDict`` with the groups
 
 * ``ref_robot`` (290), ``ref_human`` (1260), ``ref_ee`` (450): reference windows
 * ``proprio`` (96): actor proprioception (with observation noise in training); 136 with
-  ``reference_root_motion``, the reference root's motion over the window appended
+  ``reference_root_motion``, the reference root's motion over the window appended; 3 more with
+  ``anchor_position_error``, the reference pelvis in the robot pelvis frame
 * ``privileged`` (231): the critic's privileged state
 """
 
@@ -106,7 +107,8 @@ class M3imicEnv:
             torch.as_tensor(robot.JOINT_LIMITS[:, i], **f32) for i in (0, 1)
         )
         self.noise_scale = obs.proprioception_noise_scale(
-            reference_root_motion=cfg.reference_root_motion
+            reference_root_motion=cfg.reference_root_motion,
+            anchor_position_error=cfg.anchor_position_error,
         ).to(dev)
         self.curriculum = FailureCurriculum(motions.num_segments, cfg.curriculum, device=dev)
         # per-env episode state
@@ -305,6 +307,9 @@ class M3imicEnv:
         w = self.motions.windows(self.clip, self.t)
         if self.cfg.reference_root_motion:
             proprio = torch.cat([proprio, w["root_motion"]], dim=-1)
+        if self.cfg.anchor_position_error:
+            err = obs.anchor_position_error(root_pos, root_quat, ref_root_pos)
+            proprio = torch.cat([proprio, err], dim=-1)
         if self.cfg.observation_noise:
             proprio = proprio + self._uniform(proprio.shape, 1.0) * self.noise_scale
         lin_b = tr.quat_apply_inverse(root_quat, rb["body_lin_vel"][:, terms.ANCHOR])

@@ -72,6 +72,11 @@ class EnvConfig:
     #: the actor's proprioception carries the reference root's motion over the window (the option
     #: beyond the method, ``m3imic_core.layout``); the artifact records it and the node builds it
     reference_root_motion: bool = False
+    #: the actor's proprioception carries the reference pelvis position in the robot pelvis frame
+    #: (how far behind it is; BeyondMimic's actor input), after the root motion if both are chosen.
+    #: Deployment needs odometry for it, which the policy node does not take: it refuses such an
+    #: artifact, which m3imic-eval runs
+    anchor_position_error: bool = False
     reset_noise: ResetNoise = field(default_factory=ResetNoise)
     pushes: PushConfig = field(default_factory=PushConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)

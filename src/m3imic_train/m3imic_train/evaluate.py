@@ -267,6 +267,7 @@ def evaluation_env_config(
     cfg.num_envs, cfg.seed = num_envs, seed
     cfg.target_limits = artifact.target_limits(meta)
     cfg.reference_root_motion = layout.reference_root_motion_of(meta)
+    cfg.anchor_position_error = layout.anchor_position_error_of(meta)
     return cfg
 
 

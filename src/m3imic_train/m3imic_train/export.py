@@ -31,14 +31,18 @@ from m3imic_train.config import NETWORK_SIZES, TrainConfig
 from m3imic_train.models import DeployedPolicy, M3imicActor, actor_key
 
 
-def dummy_observations(batch: int = 1, reference_root_motion: bool = False) -> TensorDict:
+def dummy_observations(
+    batch: int = 1, reference_root_motion: bool = False, anchor_position_error: bool = False
+) -> TensorDict:
     """Zero observations with the training groups' sizes (to build networks)."""
     return TensorDict(
         {
             "ref_robot": torch.zeros(batch, layout.WINDOW_DIMS["robot"]),
             "ref_human": torch.zeros(batch, layout.WINDOW_DIMS["human"]),
             "ref_ee": torch.zeros(batch, layout.WINDOW_DIMS["ee"]),
-            "proprio": torch.zeros(batch, layout.proprioception_dim(reference_root_motion)),
+            "proprio": torch.zeros(
+                batch, layout.proprioception_dim(reference_root_motion, anchor_position_error)
+            ),
             "privileged": torch.zeros(batch, layout.PRIVILEGED_DIM),
         },
         batch_size=[batch],
@@ -120,7 +124,10 @@ def actor_from_checkpoint(
     cfg = TrainConfig.from_dict((ckpt.get("infos") or {}).get("config", {}))
     sizes = NETWORK_SIZES[cfg.network]
     actor = M3imicActor(
-        dummy_observations(reference_root_motion=cfg.env.reference_root_motion),
+        dummy_observations(
+            reference_root_motion=cfg.env.reference_root_motion,
+            anchor_position_error=cfg.env.anchor_position_error,
+        ),
         {"actor": ["proprio"]},
         "actor",
         layout.FRAME_DIMS["robot"],
@@ -203,6 +210,7 @@ def export(
         float(actor.obs_normalizer.eps),
         target_limits=limits,
         reference_root_motion=cfg.env.reference_root_motion,
+        anchor_position_error=cfg.env.anchor_position_error,
     )
 
 

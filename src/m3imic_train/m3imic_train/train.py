@@ -78,19 +78,27 @@ class M3imicRunner(OnPolicyRunner):
             Path(tmp).unlink(missing_ok=True)
         prune_checkpoints(Path(d), self.train_cfg.keep_last, self.train_cfg.keep_every)
 
-    #: (mean, var) of inputs to append to a checkpoint's or warm start's narrower actor (:mod:`.widen`)
+    #: (mean, var) of the optional proprioception inputs, in layout order; a checkpoint's or warm
+    #: start's narrower actor gains the last of them (:mod:`.widen`)
     widen_stats: tuple[torch.Tensor, torch.Tensor] | None = None
 
     def widened(self, loaded: dict) -> dict:
         """``loaded`` (a checkpoint or a warm start) with its actor, and the optimizer's moments of its
-        first layer if it has them, widened to this run's actor inputs (a resume or warm start of the
-        method's observations for a run that adds the reference root motion)."""
+        first layer if it has them, widened to this run's actor inputs (a resume or warm start of
+        fewer options for a run that adds one). Options append in layout order, so a narrower actor
+        lacks the last ones: it has the root motion and lacks the anchor error, or lacks both."""
         actor = getattr(self.alg, "_raw_actor", self.alg.actor)  # the module the optimizer holds
         first = actor.state_dict()[FIRST_LAYER]
         old_in, new_in = loaded["actor_state_dict"][FIRST_LAYER].shape[1], first.shape[1]
         if old_in == new_in:
             return loaded
         mean, var = self.widen_stats
+        extra = new_in - old_in
+        if not 0 < extra <= mean.shape[0]:
+            raise ValueError(
+                f"cannot widen {old_in} actor inputs to {new_in}: the options add {mean.shape[0]}"
+            )
+        mean, var = mean[-extra:], var[-extra:]
         out = {
             **loaded,
             "actor_state_dict": widen_actor_inputs(loaded["actor_state_dict"], new_in, mean, var),
@@ -105,7 +113,7 @@ class M3imicRunner(OnPolicyRunner):
             zero = "new weights and moments zero"
         print(
             f"m3imic-train: the actor widened from {old_in} to {new_in} inputs "
-            f"(reference root motion; {zero})"
+            f"(the last {extra} optional inputs; {zero})"
         )
         return out
 
@@ -299,14 +307,35 @@ def read_warm_start(path: str, policy: str | None = None, action_std: float | No
     return warm
 
 
-def root_motion_stats(lib: MotionLibrary, cfg: TrainConfig) -> tuple[torch.Tensor, torch.Tensor]:
-    """Mean and variance of the reference-root-motion term over the training motions (with its
-    observation noise): the normaliser's start for the inputs a widened actor gains."""
-    feat = lib.root_motion_feat.double()
-    noise = layout.PROPRIOCEPTION_NOISE[layout.ROOT_MOTION_TERM[0]]
-    var = feat.var(dim=0) + (noise**2 / 3.0 if cfg.env.observation_noise else 0.0)
-    reps = layout.HORIZON  # every window frame has the per-frame statistics
-    return feat.mean(dim=0).repeat(reps).float(), var.repeat(reps).float()
+#: the anchor error's normaliser start: zero mean and a spread of the drift a policy keeps, well
+#: inside the drift termination (1 m in the generalist's config)
+ANCHOR_ERROR_START_STD = 0.2  # m
+
+
+def option_stats(lib: MotionLibrary, cfg: TrainConfig) -> tuple[torch.Tensor, torch.Tensor] | None:
+    """Mean and variance of the chosen optional proprioception terms (with their observation noise),
+    in layout order: the normaliser's start for the inputs a widened actor gains; None for none.
+    The root motion's come from the training motions; the anchor error's is a prior, since it
+    depends on the policy."""
+
+    def noise_var(name: str) -> float:  # of the uniform noise the env adds
+        return layout.PROPRIOCEPTION_NOISE[name] ** 2 / 3.0 if cfg.env.observation_noise else 0.0
+
+    means, variances = [], []
+    if cfg.env.reference_root_motion:
+        feat = lib.root_motion_feat.double()
+        reps = layout.HORIZON  # every window frame has the per-frame statistics
+        means.append(feat.mean(dim=0).repeat(reps))
+        variances.append((feat.var(dim=0) + noise_var(layout.ROOT_MOTION_TERM[0])).repeat(reps))
+    if cfg.env.anchor_position_error:
+        n = layout.ANCHOR_ERROR_TERM[1]
+        means.append(torch.zeros(n, dtype=torch.float64))
+        variances.append(
+            torch.full((n,), ANCHOR_ERROR_START_STD**2 + noise_var(layout.ANCHOR_ERROR_TERM[0]))
+        )
+    if not means:
+        return None
+    return torch.cat(means).float(), torch.cat(variances).float()
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -358,8 +387,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{lib.num_segments} segments, {cfg.env.num_envs} envs -> {run_dir}"
     )
     runner = M3imicRunner(env, cfg, str(run_dir))
-    if cfg.env.reference_root_motion:
-        runner.widen_stats = root_motion_stats(lib, cfg)
+    runner.widen_stats = option_stats(lib, cfg)
     if ckpt is not None:
         try:
             runner.load(str(ckpt))

@@ -12,7 +12,7 @@ from m3imic_core import observations as obs
 from m3imic_train import terms
 from m3imic_train.curriculum import CurriculumConfig, FailureCurriculum
 from m3imic_train.env import M3imicEnv
-from m3imic_train.env_config import EnvConfig
+from m3imic_train.env_config import EnvConfig, ResetNoise
 from m3imic_train.motion_library import DatasetError, MotionLibrary
 
 
@@ -69,6 +69,32 @@ def test_the_root_motion_option_appends_the_reference_root_velocity_window(datas
         torch.testing.assert_close(
             o["proprio"][:, 96:99].norm(dim=-1), lib.body_lin_vel_w[idx[:, 0], anchor].norm(dim=-1)
         )
+    finally:
+        e.close()
+
+
+def test_the_anchor_error_option_shows_the_actor_how_far_behind_the_reference_it_is(dataset):
+    lib = MotionLibrary.from_folder(dataset, split=None)
+    cfg = EnvConfig(
+        num_envs=4,
+        seed=3,
+        reference_root_motion=True,
+        anchor_position_error=True,
+        observation_noise=False,
+    )
+    cfg.reset_noise = ResetNoise.off()
+    e = M3imicEnv(cfg, lib)
+    try:
+        o = e.get_observations()
+        assert o["proprio"].shape == (4, 139)
+        # reset onto the reference: no error, and the critic's first term is the same quantity
+        torch.testing.assert_close(o["proprio"][:, 136:], torch.zeros(4, 3), atol=1e-4, rtol=0)
+        torch.testing.assert_close(o["proprio"][:, 136:], o["privileged"][:, :3])
+        for _ in range(10):  # zero actions: the reference moves on, the robot does not follow it
+            o, *_ = e.step(torch.zeros(4, robot.NUM_JOINTS))
+        torch.testing.assert_close(o["proprio"][:, 136:], o["privileged"][:, :3])
+        assert o["proprio"][:, 136:].norm(dim=-1).max() > 0.01
+        assert e.noise_scale.shape == (139,) and e.noise_scale[-3:].eq(0.25).all()
     finally:
         e.close()
 

@@ -664,3 +664,19 @@ def test_a_run_resumed_with_the_reference_root_motion_acts_as_before_then_learns
     policy, meta = artifact.load_artifact(out, backend="numpy")
     assert layout.reference_root_motion_of(meta) and policy.proprio_dim == 136
     env.close()
+    # and on to the anchor error (the generalist's next option): 136 -> 139, zero new columns,
+    # the same iteration; its normaliser starts at zero mean
+    args = ["--resume", "--run-dir", str(run), "--set", "env.reference_root_motion=true"]
+    args += ["--set", "env.anchor_position_error=true"]
+    assert train.main([*args, "--iterations", "3"]) == 0  # loads, widens, trains nothing
+    assert train.main([*args, "--iterations", "5"]) == 0
+    ck = torch.load(train.latest_checkpoint(run), weights_only=True)
+    assert ck["iter"] == 4 and ck["infos"]["config"]["env"]["anchor_position_error"] is True
+    a = ck["actor_state_dict"]
+    assert a["mlp.0.weight"].shape[1] == layout.LATENT_DIM + 139
+    assert a["mlp.0.weight"][:, -3:].abs().max() < 0.02  # started at zero, one update since
+    assert a["obs_normalizer._mean"].shape[-1] == layout.LATENT_DIM + 139
+    out = tmp_path / "ae.safetensors"
+    export.export(train.latest_checkpoint(run), out)
+    policy, meta = artifact.load_artifact(out, backend="numpy")
+    assert layout.anchor_position_error_of(meta) and policy.proprio_dim == 139
