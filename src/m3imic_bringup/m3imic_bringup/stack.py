@@ -120,6 +120,9 @@ def node_parameters(cfg: StackConfig, clip: ReferenceClip) -> dict[str, tuple[st
         "blend_duration": 0.0,
         "use_sim_time": True,
         "start_max_joint_error": 1.0,
+        # the sim's ground truth stands in for a state estimator; only a policy trained with the
+        # anchor position error subscribes to it
+        "odometry_topic": "/sim/ground_truth/odom",
     }
     if cfg.clock_mode == "lockstep":  # hold a tick until the window for its period has arrived
         pol["lockstep_reference_wait"] = (

@@ -13,6 +13,7 @@ policy_node:
     reference_timeout: 0.2           # s, tracking starts only on a younger reference
     reference_hold_timeout: 1.0      # s, while TRACKING a stale reference is held this long, then STANDBY
     state_timeout: 0.25              # s, older /joint_states or /imu -> DAMPING
+    odometry_topic: ""               # pelvis odometry, for a policy with the anchor position error
     reference_future_tolerance: 0.1  # s, clock skew allowed between nodes
     reference_max_age: 1.0           # s, older references are dropped on arrival
     reference_joint_margin: 0.2      # rad outside the joint range before a robot reference is dropped

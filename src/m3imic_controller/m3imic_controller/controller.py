@@ -58,6 +58,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from m3imic_controller import reference_inputs as ri
+from m3imic_controller.anchor_error import AnchorErrorTracker, Odometry, parse_odometry
 from m3imic_controller.observation_builder import ObservationBuilder
 from m3imic_controller.policy_runner import PolicyOutputError, PolicyRunner
 from m3imic_controller.safety import SafetyLimits, SafetyMonitor
@@ -150,8 +151,17 @@ class PolicyController:
         )
         self.safety = safety or SafetyMonitor(self.cfg.safety)
         self.obs = ObservationBuilder(
-            traced_observations, reference_root_motion=runner.reference_root_motion
+            traced_observations,
+            reference_root_motion=runner.reference_root_motion,
+            anchor_position_error=runner.anchor_position_error,
         )
+        #: the policy sees how far behind the reference it is: odometry is part of the robot state
+        self.needs_odometry = runner.anchor_position_error
+        self._odom: Odometry | None = None
+        self.odom_invalid_streak = 0
+        self._anchor = AnchorErrorTracker()
+        self._anchor_err: np.ndarray | None = None  # this tick's, a new array each tick
+        self._anchor_time: float | None = None  # node time the tracker was last advanced to
         self._mapper = JointStateMapper()
         self._joints: tuple[np.ndarray, np.ndarray, float] | None = None
         self._imu: tuple[np.ndarray, np.ndarray, float] | None = None
@@ -159,7 +169,7 @@ class PolicyController:
         # inputs, its fall check, and its proprioception for one reference and last action
         self._state_cache: tuple[tuple, tuple, RobotState] | None = None
         self._fall_memo: tuple[RobotState, str] | None = None
-        self._proprio_memo: tuple[RobotState, ri.ReferenceWindow, np.ndarray, object] | None = None
+        self._proprio_memo: tuple | None = None  # (state, ref, last action, proprio, anchor error)
         self.refs: dict[str, ri.ReferenceWindow] = {}
         self._unparsed: dict[
             str, tuple[object, float]
@@ -222,6 +232,19 @@ class PolicyController:
             return str(e)
         self._imu = (quat, gyro, now)
         self.imu_invalid_streak = 0
+        return ""
+
+    def on_odometry(self, position, orientation_xyzw, now: float) -> str:
+        """Store the robot pelvis pose from odometry (only a policy with the anchor position error
+        uses it); returns '' or why it was rejected."""
+        try:
+            pos, quat = parse_odometry(position, orientation_xyzw)
+        except InputRejected as e:
+            self.odom_invalid_streak += 1
+            self._invalid(str(e))
+            return str(e)
+        self._odom = Odometry(pos, quat, now)
+        self.odom_invalid_streak = 0
         return ""
 
     def on_reference(self, modality: str, msg, now: float) -> str:
@@ -357,12 +380,19 @@ class PolicyController:
         """The actor's proprioception for ``st``, ``ref``'s current root and the last action, once per
         combination (a pure function of them; ``last_action`` is replaced, never written in place)."""
         m = self._proprio_memo
-        if m is None or m[0] is not st or m[1] is not ref or m[2] is not self.last_action:
+        if (
+            m is None
+            or m[0] is not st
+            or m[1] is not ref
+            or m[2] is not self.last_action
+            or m[4] is not self._anchor_err
+        ):
             m = self._proprio_memo = (
                 st,
                 ref,
                 self.last_action,
-                self.obs.actor_proprioception(st, ref, self.last_action),
+                self.obs.actor_proprioception(st, ref, self.last_action, self._anchor_err),
+                self._anchor_err,
             )
         return m[3]
 
@@ -399,12 +429,33 @@ class PolicyController:
         self.held_reference_ticks += 1
         return ref
 
-    def _state_fresh(self, st: RobotState | None, now: float) -> bool:
+    def _joints_imu_fresh(self, st: RobotState | None, now: float) -> bool:
         if st is None:
             return False
         # a part stamped in the future (a clock jumped back) is as untrustworthy as a stale one
         newest = now - max(st.joints_time, st.imu_time)
         return st.age(now) <= self.cfg.state_timeout and newest >= -self.cfg.state_timeout
+
+    def _state_fresh(self, st: RobotState | None, now: float) -> bool:
+        return self._joints_imu_fresh(st, now) and not self._odometry_missing(now)
+
+    def _odometry_missing(self, now: float) -> str:
+        """Why the odometry a policy with the anchor position error needs is not fresh ('' if it is,
+        or if the policy takes none)."""
+        if not self.needs_odometry:
+            return ""
+        if self._odom is None:
+            return "no odometry yet: the policy takes the anchor position error"
+        age = self._odom.age(now)
+        if abs(age) > self.cfg.state_timeout:
+            return f"odometry {age:.2f} s old (state_timeout {self.cfg.state_timeout:g} s)"
+        return ""
+
+    @property
+    def anchor_error(self) -> np.ndarray | None:
+        """(3,) m, this tick's reference pelvis in the robot pelvis frame; None unless tracking with a
+        policy that takes it."""
+        return self._anchor_err
 
     def state_age(self, now: float) -> float:
         """now - the older stamp of the newest joints and IMU; -1 before both have arrived."""
@@ -498,7 +549,7 @@ class PolicyController:
             return None
         if self.runner.use_act:
             return self.runner.act(self._latent(ref), self._proprioception(st, ref))
-        window, proprio = self.obs.build(st, ref, self.last_action)
+        window, proprio = self.obs.build(st, ref, self.last_action, self._anchor_err)
         return self.runner.infer(window, proprio, modality)
 
     def _tracking_action(self, st: RobotState, now: float) -> np.ndarray:
@@ -530,7 +581,9 @@ class PolicyController:
         kept is the latent of a newly arrived reference, which the tick would compute from the same
         window (so its commands are the same bit for bit). Returns whether the network ran.
         """
-        if self.sm.state is not State.TRACKING:
+        if self.sm.state is not State.TRACKING or (
+            self.needs_odometry and self._anchor_err is None
+        ):
             return False
         st = self.robot_state()
         if st is None or self.fresh_reference(self.modality, now) is None:
@@ -573,6 +626,7 @@ class PolicyController:
             far = self.safety.too_far(st, ref)
         return Inputs(
             state_ok=state_ok,
+            state_missing=self._odometry_missing(now) if self._joints_imu_fresh(st, now) else "",
             reference_ok=ref is not None,
             reference_missing="" if ref is not None else self.why_no_reference(now),
             reference_close=not far,
@@ -622,6 +676,7 @@ class PolicyController:
             self._on_transitions(now, transitions, st)
             if not transitions or self.sm.state in (State.DAMPING, State.WAIT):
                 break
+        self._update_anchor_error(now)
         cmd = self._command(now, st)
         if cmd is not None:
             cmd, problem = self.runner.safe(cmd)
@@ -629,6 +684,26 @@ class PolicyController:
                 self._invalid(f"command refused: {problem}")
         self.last_command = cmd
         return TickResult(cmd, self.sm.state, time.perf_counter() - t0)
+
+    def _update_anchor_error(self, now: float) -> None:
+        """While TRACKING, move the dead-reckoned reference pelvis on to ``now`` and take this tick's
+        error (:mod:`.anchor_error`); it starts at zero on the first tracked tick and is forgotten
+        when tracking ends."""
+        if not self.needs_odometry:
+            return
+        ref = self._ref(self.modality) if self.sm.state is State.TRACKING else None
+        if ref is None or self._odom is None:
+            self._anchor.stop()
+            self._anchor_err, self._anchor_time = None, None
+            return
+        if not self._anchor.active:
+            self._anchor.start(self._odom, ref.root_quat[0])
+        else:
+            vel = ref.root_lin_vel[0] if ref.root_lin_vel is not None else np.zeros(3)
+            dt = min(max(now - self._anchor_time, 0.0), self.cfg.state_timeout)
+            self._anchor.advance(vel, dt)
+        self._anchor_time = now
+        self._anchor_err = self._anchor.error_b(self._odom)
 
     def _command(self, now: float, st: RobotState | None) -> JointCommand | None:
         s = self.sm.state

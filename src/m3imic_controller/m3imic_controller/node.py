@@ -13,6 +13,7 @@ import sys
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -116,6 +117,14 @@ class PolicyNode(Node):
 
         self.create_subscription(JointState, "/joint_states", self.on_joint_state, SENSOR_QOS)
         self.create_subscription(Imu, "/imu", self.on_imu, SENSOR_QOS)
+        if self.runner.anchor_position_error:
+            if not cfg.odometry_topic:
+                raise artifact.ArtifactError(
+                    f"{path}: the policy takes the anchor position error, which needs the robot "
+                    "pelvis's odometry: set odometry_topic (a state estimator's nav_msgs/Odometry; "
+                    "the sim publishes /sim/ground_truth/odom)"
+                )
+            self.create_subscription(Odometry, cfg.odometry_topic, self.on_odometry, SENSOR_QOS)
         # all three (a switch needs the new modality's reference before it happens), as serialized
         # bytes: deserialized only when used, so a flood costs a copy per message, not a parse
         for m, t in REFERENCE_TYPES.items():
@@ -161,6 +170,10 @@ class PolicyNode(Node):
     def on_imu(self, msg: Imu) -> None:
         o, w = msg.orientation, msg.angular_velocity
         self.sched.on_imu((o.x, o.y, o.z, o.w), (w.x, w.y, w.z))
+
+    def on_odometry(self, msg: Odometry) -> None:
+        p, o = msg.pose.pose.position, msg.pose.pose.orientation
+        self.sched.on_odometry((p.x, p.y, p.z), (o.x, o.y, o.z, o.w))
 
     def on_estop_topic(self, msg: Bool) -> None:
         with self.lock:

@@ -60,6 +60,11 @@ class NodeConfig:
         10.0,
     )
     state_timeout: float = _p(0.25, "robot state older than this -> DAMPING [s]", 0.01, 10.0)
+    odometry_topic: str = _p(
+        "",
+        "nav_msgs/Odometry of the pelvis, for a policy trained with the anchor position error "
+        "(part of its robot state); '' = none (the sim: /sim/ground_truth/odom)",
+    )
     reference_future_tolerance: float = _p(
         0.1, "drop references stamped further in the future [s]", 0.0, 10.0
     )

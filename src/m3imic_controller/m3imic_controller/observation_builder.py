@@ -98,10 +98,13 @@ class ObservationBuilder:
         traced: bool = True,
         numpy_proprioception: bool = True,
         reference_root_motion: bool = False,
+        anchor_position_error: bool = False,
     ) -> None:
         self._cache: dict[str, tuple[ReferenceWindow, torch.Tensor]] = {}
         #: append the reference root motion to the proprioception (the artifact's layout says)
         self.reference_root_motion = bool(reference_root_motion)
+        #: append the anchor position error after it (the artifact's layout says)
+        self.anchor_position_error = bool(anchor_position_error)
         self._motion_cache: tuple[ReferenceWindow, np.ndarray] | None = None
         self._f = _Traced() if traced else obs
         self.numpy_proprioception = numpy_proprioception
@@ -174,16 +177,30 @@ class ObservationBuilder:
         return hit[1]
 
     def actor_proprioception(
-        self, state: RobotState, ref: ReferenceWindow, last_action: np.ndarray
+        self,
+        state: RobotState,
+        ref: ReferenceWindow,
+        last_action: np.ndarray,
+        anchor_error: np.ndarray | None = None,
     ) -> torch.Tensor:
-        """(1, 96), or (1, 136) with the reference root motion appended: the actor's ``proprio``."""
+        """(1, 96): the actor's ``proprio``; + 40 with the reference root motion, + 3 with the anchor
+        position error (``anchor_error``, (3,) m in the robot pelvis frame, which the option needs)."""
         p = self.proprioception(state, ref.root_quat[0], last_action)
-        if not self.reference_root_motion:
-            return p
-        return torch.cat([p, _t(self.root_motion(ref))[None]], dim=-1)
+        parts = [p]
+        if self.reference_root_motion:
+            parts.append(_t(self.root_motion(ref))[None])
+        if self.anchor_position_error:
+            if anchor_error is None:
+                raise ValueError("the policy takes the anchor position error and none was given")
+            parts.append(_t(anchor_error)[None])
+        return parts[0] if len(parts) == 1 else torch.cat(parts, dim=-1)
 
     def build(
-        self, state: RobotState, ref: ReferenceWindow, last_action: np.ndarray
+        self,
+        state: RobotState,
+        ref: ReferenceWindow,
+        last_action: np.ndarray,
+        anchor_error: np.ndarray | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """(window (1, D), proprio (1, 96 or 136)) for the policy's ``forward``."""
-        return self.window(ref), self.actor_proprioception(state, ref, last_action)
+        """(window (1, D), proprio (1, 96 / 136 / 139)) for the policy's ``forward``."""
+        return self.window(ref), self.actor_proprioception(state, ref, last_action, anchor_error)

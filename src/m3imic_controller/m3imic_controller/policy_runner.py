@@ -84,12 +84,6 @@ class PolicyRunner:
         )
         self.backend = "torch"
         self.backend_note = ""
-        if layout.anchor_position_error_of(metadata):
-            raise artifact.ArtifactError(
-                f"{source}: trained with the anchor_position_error observation (the reference pelvis "
-                "relative to the robot's), which needs the robot's world position; policy_node takes "
-                "no odometry, so it cannot build that input. Evaluate it with m3imic-eval."
-            )
         self.metadata = metadata
         self.source = source
         #: encode once per window + act per tick; False: forward per tick (tests compare the two)
@@ -106,6 +100,8 @@ class PolicyRunner:
         self.target_limits = artifact.target_limits(metadata)
         #: the policy was trained with the reference root motion in its proprioception (136 values)
         self.reference_root_motion = layout.reference_root_motion_of(metadata)
+        #: ... and the anchor position error (139): the node needs odometry for it
+        self.anchor_position_error = layout.anchor_position_error_of(metadata)
         self.proprio_dim = layout.proprioception_dim_of(metadata)
         lim = np.asarray(robot.TARGET_LIMITS[self.target_limits], dtype=np.float64)
         self.q_min, self.q_max = _frozen(lim[:, 0]), _frozen(lim[:, 1])

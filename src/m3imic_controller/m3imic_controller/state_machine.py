@@ -34,7 +34,8 @@ class State(str, enum.Enum):
 class Inputs:
     """What the machine needs to know at one tick (all booleans already decided)."""
 
-    state_ok: bool  # a fresh, valid robot state (joints and IMU)
+    state_ok: bool  # a fresh, valid robot state (joints and IMU; odometry if the policy takes it)
+    state_missing: str = ""  # what of it is missing, if not the joints or the IMU
     reference_ok: bool = False  # a fresh, valid reference of the active modality
     reference_missing: str = ""  # why there is none (shown in the status message)
     reference_close: bool = True  # that reference is near enough to the robot to start on
@@ -164,9 +165,8 @@ class StateMachine:
             return out
         # RAMP / STANDBY / TRACKING: safety first
         if not inp.state_ok:
-            return [
-                self._go(now, State.DAMPING, "robot state lost (no fresh /joint_states or /imu)")
-            ]
+            missing = inp.state_missing or "no fresh /joint_states or /imu"
+            return [self._go(now, State.DAMPING, f"robot state lost ({missing})")]
         if inp.invalid_streak >= self.config.max_invalid_streak:
             return [self._go(now, State.DAMPING, f"{inp.invalid_streak} invalid inputs in a row")]
         if inp.fallen and s is not State.RAMP:  # a ramp may start from any pose

@@ -292,6 +292,14 @@ class TickScheduler:
         with self.lock:
             self._apply_or_defer(self._apply_imu, (orientation_xyzw, angular_velocity))
 
+    def on_odometry(self, position, orientation_xyzw) -> None:
+        """The robot pelvis pose from odometry (a policy with the anchor position error reads it at
+        its next tick; it does not trigger one)."""
+        with self.lock:
+            err = self.ctl.on_odometry(position, orientation_xyzw, self.clock.now())
+        if err:
+            self.log.warn(f"dropped: {err}", throttle_duration_sec=1.0)
+
     def _apply_or_defer(self, apply, args) -> None:
         """Apply a robot-state message now, or (prewarm) right after the tick when it arrives less
         than PRECOMPUTE_MARGIN_NS before it, so that the tick always finds its state's work done."""

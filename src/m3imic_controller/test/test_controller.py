@@ -11,7 +11,6 @@ from m3imic_controller.controller import ControllerConfig, PolicyController  # n
 from m3imic_controller.policy_runner import PolicyRunner  # noqa: E402
 from m3imic_controller.state_machine import State  # noqa: E402
 from m3imic_core import robot  # noqa: E402
-from m3imic_core.artifact import ArtifactError  # noqa: E402
 
 DT = 0.02
 NAMES = list(robot.JOINT_NAMES)
@@ -675,14 +674,53 @@ def test_state_age_is_the_older_of_the_newest_joints_and_imu(runner):
     assert ctl.state_age(1.02) == pytest.approx(0.02)  # the joints are now the older
 
 
-def test_an_artifact_that_needs_the_anchor_position_error_is_refused_by_name(tmp_path):
-    """The option needs the robot's world position, which the node does not take: loading says so
-    rather than feeding the policy a made-up input."""
+def test_a_policy_with_the_anchor_error_waits_for_odometry_and_sees_how_far_behind_it_is(tmp_path):
+    """Odometry is part of such a policy's robot state: none, no ramp; fresh, it tracks and its
+    input is the reference's dead-reckoned lead (zero on the first tracked tick); stale, DAMPING."""
     path = testing.make_test_artifact(
-        tmp_path / "p.safetensors", reference_root_motion=True, anchor_position_error=True
+        tmp_path / "p.safetensors", action_gain=0.5, anchor_position_error=True
     )
-    with pytest.raises(ArtifactError, match="anchor_position_error.*odometry"):
-        PolicyRunner.load(path)
+    runner = PolicyRunner.load(path)
+    assert runner.anchor_position_error and runner.proprio_dim == 99
+
+    def run(speed: float, ticks: int = 6, odometry: bool = True):
+        ctl = make(runner, ramp_duration=0.0, blend_duration=0.0)
+        loop = Loop(ctl)
+        errors = []
+        for _ in range(ticks):
+            if odometry:
+                assert ctl.on_odometry((0.5, -1.0, 0.78), (0.0, 0.0, 0.0, 1.0), loop.t) == ""
+            vel = np.tile([speed, 0.0, 0.0], (10, 1))
+            msg = testing.robot_reference_msg(
+                loop.t, np.tile(robot.DEFAULT_JOINT_POS, (10, 1)), root_lin_vel=vel
+            )
+            assert ctl.on_reference("robot", msg, loop.t) == ""
+            loop.step(1)
+            errors.append(None if ctl.anchor_error is None else ctl.anchor_error.copy())
+        return ctl, loop, errors
+
+    ctl, _, errors = run(1.0, odometry=False)
+    assert ctl.sm.state is State.WAIT and errors[-1] is None
+    assert "no odometry yet" in ctl._odometry_missing(1.0)
+    ctl, loop, errors = run(1.0)
+    assert ctl.sm.state is State.TRACKING
+    np.testing.assert_allclose(errors[0], 0.0)  # tracking starts on the reference
+    np.testing.assert_allclose(errors[-1], [5 * DT * 1.0, 0.0, 0.0], atol=1e-9)  # 1 m/s ahead
+    _, still, _ = run(0.0)
+    assert np.abs(loop.positions()[-1] - still.positions()[-1]).max() > 1e-4  # the actor sees it
+    # the odometry stops: once it is older than state_timeout the robot is damped, and why is said
+    t = loop.t
+    for _ in range(20):
+        ctl.on_joint_state(NAMES, robot.DEFAULT_JOINT_POS, np.zeros(29), t)
+        ctl.on_imu((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0), t)
+        ctl.tick(t)
+        t += DT
+    assert ctl.sm.state is State.DAMPING and "odometry" in ctl.sm.reason
+    assert ctl.anchor_error is None
+    # a malformed pose is dropped and counted, naming what is wrong
+    assert "not finite" in ctl.on_odometry((np.nan, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0), t)
+    assert "norm" in ctl.on_odometry((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 3.0), t)
+    assert ctl.odom_invalid_streak == 2
 
 
 @pytest.mark.parametrize("root_motion", [False, True])

@@ -208,6 +208,15 @@ def test_unknown_parameters_and_a_wrong_pin_are_refused_at_start(
     assert words in proc.log_text()
 
 
+def test_a_policy_that_takes_the_anchor_error_is_refused_without_an_odometry_topic(
+    start_node, tmp_path
+):
+    path = testing.make_test_artifact(tmp_path / "ae.safetensors", anchor_position_error=True)
+    proc = start_node(PKG, EXE, parameters={"policy": str(path)})
+    assert proc.proc.wait(60) == 2  # refused: m3imic_ros.node_main.EXIT_REFUSED
+    assert "set odometry_topic" in proc.log_text()
+
+
 def test_mismatching_artifact_is_refused_at_start_naming_what_differs(
     start_node, artifact_path, tmp_path
 ):
