@@ -31,8 +31,9 @@ Second option, ``anchor_position_error`` (after the root motion when both are
 chosen): the reference pelvis position relative to the robot's, in the robot
 pelvis frame (3 values), as BeyondMimic's actor sees it. The root motion says how
 fast the reference travels, not how far behind the robot already is; this term
-does. It needs the robot's world position (odometry), which the policy node does
-not take, so the node refuses an artifact trained with it.
+does. Deployed, it needs the robot pelvis's odometry: the policy node dead-reckons
+the reference pelvis from its velocity since tracking started
+(``m3imic_controller.anchor_error``) and takes odometry as part of the robot state.
 """
 
 from __future__ import annotations

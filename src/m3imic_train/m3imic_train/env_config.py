@@ -74,8 +74,7 @@ class EnvConfig:
     reference_root_motion: bool = False
     #: the actor's proprioception carries the reference pelvis position in the robot pelvis frame
     #: (how far behind it is; BeyondMimic's actor input), after the root motion if both are chosen.
-    #: Deployment needs odometry for it, which the policy node does not take: it refuses such an
-    #: artifact, which m3imic-eval runs
+    #: Deployed, the policy node needs the pelvis's odometry for it (``odometry_topic``)
     anchor_position_error: bool = False
     reset_noise: ResetNoise = field(default_factory=ResetNoise)
     pushes: PushConfig = field(default_factory=PushConfig)
