@@ -252,9 +252,10 @@ def main(argv: list[str] | None = None) -> int:
     desc, prov = policy_description(a.policy)
     try:
         clips = [ReferenceClip.load(c) for c in (a.clip or [""])]
-        limits = artifact.target_limits(
-            artifact.read_metadata(Path(a.policy) if a.policy else artifact.default_artifact_path())
+        meta = artifact.read_metadata(
+            Path(a.policy) if a.policy else artifact.default_artifact_path()
         )
+        limits = artifact.target_limits(meta)
     except (FileNotFoundError, ValueError) as e:
         print(f"[parity] {e}", file=sys.stderr)
         return 2
@@ -295,6 +296,15 @@ def main(argv: list[str] | None = None) -> int:
         "(`Simulator.refresh`).",
         f"- Not a difference: both clamp q* to the artifact's `commands.target_limits` ({limits}), the policy "
         "node before it commands, the training env before its PD.",
+        *(
+            [
+                "- The anchor position error: (a) from the clip's pelvis position, (b) from the sim's "
+                "ground-truth odometry and the reference pelvis dead-reckoned from the reference's "
+                "`root_velocity` since tracking started (`m3imic_controller.anchor_error`)."
+            ]
+            if layout.anchor_position_error_of(meta)
+            else []
+        ),
         "",
     ]
     a.out.parent.mkdir(parents=True, exist_ok=True)
