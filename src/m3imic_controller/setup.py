@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "policy_node = m3imic_controller.node:main",
+            "leg_odometry_node = m3imic_controller.leg_odometry_node:main",
         ],
     },
 )

@@ -192,6 +192,12 @@ def main(argv: list[str] | None = None) -> int:
         help="the real robot's message path: g1_bridge_node in front of a sim speaking LowCmd/LowState",
     )
     ap.add_argument(
+        "--leg-odometry",
+        action="store_true",
+        help="a policy with the anchor position error gets its odometry from leg_odometry_node "
+        "(joint angles and the IMU, as on a G1) instead of the sim's ground truth",
+    )
+    ap.add_argument(
         "--policy", default="", help="policy artifact (default: the shipped default.safetensors)"
     )
     ap.add_argument("--out", type=Path, default=Path("outputs/demo"), help="output folder")
@@ -265,6 +271,7 @@ def main(argv: list[str] | None = None) -> int:
                 record_path=str(bag),
                 viewer_port=a.view,
                 bridge=a.bridge,
+                leg_odometry=a.leg_odometry,
             )
             if a.view:
                 print(f"[demo] live view: http://localhost:{a.view} (open it in a browser)")

@@ -75,6 +75,9 @@ class StackConfig:
     record_path: str = ""  # a rosbag2 folder (MCAP) to record every topic into ('' = off)
     # serve the browser view (m3imic_viewer viewer_node) on this port (0 = off)
     viewer_port: int = 0
+    # the policy's odometry (a policy with the anchor position error) from leg_odometry_node, as on
+    # a G1, instead of the sim's ground truth
+    leg_odometry: bool = False
 
     def __post_init__(self) -> None:
         if self.modality not in MODALITIES:
@@ -133,6 +136,8 @@ def node_parameters(cfg: StackConfig, clip: ReferenceClip) -> dict[str, tuple[st
         pol["lockstep_first_window_wait"] = 10.0
     if cfg.policy:
         pol["policy"] = str(cfg.policy)
+    if cfg.leg_odometry:
+        pol["odometry_topic"] = "/odom"
     pol.update(cfg.policy_params)
     specs = {"sim_node": ("m3imic_sim", "sim_node", sim)}
     if cfg.bridge:
@@ -145,6 +150,8 @@ def node_parameters(cfg: StackConfig, clip: ReferenceClip) -> dict[str, tuple[st
         )
         bridge.update(cfg.bridge_params)
         specs["bridge"] = ("m3imic_bridge", "g1_bridge_node", bridge)
+    if cfg.leg_odometry:
+        specs["leg_odometry"] = ("m3imic_controller", "leg_odometry_node", {"use_sim_time": True})
     specs |= {
         "reference": ("m3imic_reference", REFERENCE_NODES[cfg.modality], ref),
         "policy_node": ("m3imic_controller", "policy_node", pol),
@@ -342,6 +349,8 @@ class StackRun:
             f"[stack] sim paused at the first frame of {self.clip.name}; starting "
             f"{self.specs['reference'][1]} and policy_node"
         )
+        if "leg_odometry" in self.specs:
+            self.start_node("leg_odometry")
         self.start_node("reference")
         self.start_node("policy_node")
         topic = REFERENCE_TOPICS[self.cfg.modality]

@@ -154,6 +154,11 @@ def test_node_parameters_per_modality(clip, tmp_path):
     rt = node_parameters(StackConfig(workdir=tmp_path, bridge=True, clock_mode="realtime"), clip)
     assert rt["sim_node"][2]["interface"] == "lowlevel" and "clock_topic" not in rt["sim_node"][2]
     assert rt["bridge"][2] == {"use_sim_time": True}
+    # odometry for a policy with the anchor position error: the sim's ground truth, or the legs
+    assert p["policy_node"][2]["odometry_topic"] == "/sim/ground_truth/odom"
+    leg = node_parameters(StackConfig(workdir=tmp_path, leg_odometry=True), clip)
+    assert leg["leg_odometry"] == ("m3imic_controller", "leg_odometry_node", {"use_sim_time": True})
+    assert leg["policy_node"][2]["odometry_topic"] == "/odom"
     with pytest.raises(ValueError, match="modality"):
         StackConfig(modality="telepathy")
     with pytest.raises(ValueError, match="clock_mode"):

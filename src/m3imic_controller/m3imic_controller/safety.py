@@ -58,6 +58,8 @@ class RobotKinematics:
         body = lambda n: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, n)  # noqa: E731
         self._feet = np.array([body(b) for b in robot.FOOT_BODIES])
         self._ee = np.array([body(b) for b in robot.END_EFFECTOR_BODIES])
+        geom = lambda n: mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, n)  # noqa: E731
+        self._soles = np.array([geom(f"{side}_foot4_collision") for side in ("left", "right")])
         self._root_adr = 0  # the free joint of the pelvis comes first in g1.xml
         self._default_clearance = self._foot_clearance(robot.DEFAULT_JOINT_POS)
 
@@ -83,6 +85,17 @@ class RobotKinematics:
             z_row = _world_z_row(state.root_quat)
         clearance = float(-(self.data.xpos[self._feet] @ z_row).min())
         return clearance + (robot.DEFAULT_ROOT_HEIGHT - self._default_clearance)
+
+    def sole_points(self, q: np.ndarray) -> np.ndarray:
+        """(4, 3) the two ends (toe, heel) of each foot's sole, left foot first, in the pelvis frame:
+        the ends of the middle sole capsule, one radius below its axis."""
+        self._fk(q)
+        c = self.data.geom_xpos[self._soles]  # (2, 3)
+        mat = self.data.geom_xmat[self._soles].reshape(-1, 3, 3)
+        axis, down = mat[:, :, 2], -mat[:, :, 0]  # capsule axis (local z), the foot's down
+        half, radius = self.model.geom_size[self._soles, 1], self.model.geom_size[self._soles, 0]
+        ends = [c + s * half[:, None] * axis + radius[:, None] * down for s in (-1.0, 1.0)]
+        return np.stack(ends, axis=1).reshape(4, 3)
 
     def end_effectors(self, q: np.ndarray) -> np.ndarray:
         """(5, 3) positions of ``robot.END_EFFECTOR_BODIES`` in the pelvis frame."""
