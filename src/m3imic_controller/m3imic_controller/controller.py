@@ -699,7 +699,9 @@ class PolicyController:
         if not self._anchor.active:
             self._anchor.start(self._odom, ref.root_quat[0])
         else:
-            vel = ref.root_lin_vel[0] if ref.root_lin_vel is not None else np.zeros(3)
+            # a held (stale) reference stands where it was: its last velocity no longer applies
+            moving = ref.root_lin_vel is not None and ref.age(now) <= self.cfg.reference_timeout
+            vel = ref.root_lin_vel[0] if moving else np.zeros(3)
             dt = min(max(now - self._anchor_time, 0.0), self.cfg.state_timeout)
             self._anchor.advance(vel, dt)
         self._anchor_time = now

@@ -708,6 +708,20 @@ def test_a_policy_with_the_anchor_error_waits_for_odometry_and_sees_how_far_behi
     np.testing.assert_allclose(errors[-1], [5 * DT * 1.0, 0.0, 0.0], atol=1e-9)  # 1 m/s ahead
     _, still, _ = run(0.0)
     assert np.abs(loop.positions()[-1] - still.positions()[-1]).max() > 1e-4  # the actor sees it
+
+    # the reference stops coming: held, it stands where it was (its last velocity no longer moves it)
+    def step_without_reference(n: int) -> None:
+        for _ in range(n):
+            assert ctl.on_odometry((0.5, -1.0, 0.78), (0.0, 0.0, 0.0, 1.0), loop.t) == ""
+            loop.step(1)
+
+    step_without_reference(20)
+    assert ctl.sm.state is State.TRACKING
+    held = ctl.anchor_error.copy()
+    step_without_reference(5)
+    np.testing.assert_allclose(ctl.anchor_error, held, atol=1e-12)
+    # it moved on while the last window was fresh (reference_timeout 0.2 s at 1 m/s), then stopped
+    assert held[0] == pytest.approx(5 * DT + 0.2, abs=DT + 1e-9)
     # the odometry stops: once it is older than state_timeout the robot is damped, and why is said
     t = loop.t
     for _ in range(20):
