@@ -359,6 +359,7 @@ def teleop_main(a) -> int:
         rig=not a.no_rig,
         video_path="" if a.no_video else str(out / "teleop.mp4"),
         bridge=a.bridge,
+        leg_odometry=a.leg_odometry,
     )
     launch = launcher(lease.domain_id, out / "logs", user_domain)
     context = rclpy.Context()

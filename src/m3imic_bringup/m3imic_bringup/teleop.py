@@ -83,6 +83,9 @@ class TeleopConfig:
     # the robot's message path: the sim speaks LowCmd / LowState behind g1_bridge_node, which the
     # operator enables while the robot hangs damped, as on a real G1 (bridge README, gantry procedure)
     bridge: bool = False
+    # a policy with the anchor position error takes its odometry from leg_odometry_node (joint
+    # angles and the IMU), as on a G1: this stand-in publishes no ground truth
+    leg_odometry: bool = False
 
 
 def teleop_specs(cfg: TeleopConfig) -> dict[str, tuple[str, str, dict]]:
@@ -101,6 +104,8 @@ def teleop_specs(cfg: TeleopConfig) -> dict[str, tuple[str, str, dict]]:
     }
     if cfg.policy:
         pol["policy"] = cfg.policy
+    if cfg.leg_odometry:
+        pol["odometry_topic"] = "/odom"
     pol.update(cfg.extra_policy_params)
     ref = {
         "source": "live",
@@ -113,6 +118,8 @@ def teleop_specs(cfg: TeleopConfig) -> dict[str, tuple[str, str, dict]]:
     if cfg.bridge:
         sim["interface"] = "lowlevel"
         specs["bridge"] = ("m3imic_bridge", "g1_bridge_node", {"use_sim_time": True})
+    if cfg.leg_odometry:
+        specs["leg_odometry"] = ("m3imic_controller", "leg_odometry_node", {"use_sim_time": True})
     specs |= {
         "policy_node": ("m3imic_controller", "policy_node", pol),
         "reference": ("m3imic_reference", "mocap_ee_node", ref),
@@ -188,6 +195,8 @@ class TeleopRun(StackRun):
             self.start_node("bridge")
             self.enable_bridge()
             self._event("bridge enabled: the hanging robot is damped")
+        if "leg_odometry" in self.specs:
+            self.start_node("leg_odometry")
         self.start_node("policy_node")
         self._wait(lambda: self._policy() == "STANDBY", startup_timeout, "STANDBY")
         self._event("STANDBY on the gantry")

@@ -181,6 +181,10 @@ def test_teleop_specs_start_the_gantry_stack_with_the_one_machine_state_timeout(
     assert list(own) == ["sim_node", "bridge", "policy_node", "reference"]
     assert own["policy_node"][2]["state_timeout"] == 0.25
     assert own["sim_node"][2]["interface"] == "lowlevel"
+    assert "odometry_topic" not in own["policy_node"][2]
+    leg = teleop_specs(TeleopConfig(leg_odometry=True))
+    assert list(leg)[:3] == ["sim_node", "leg_odometry", "policy_node"]
+    assert leg["policy_node"][2]["odometry_topic"] == "/odom"
 
 
 def test_parity_comparison():
