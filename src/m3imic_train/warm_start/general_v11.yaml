@@ -2,7 +2,7 @@ dataset: data/m3imic_dataset
 split: train
 clips: []
 max_clips: 0
-run_dir: runs/general_v8
+run_dir: runs/general_v11
 iterations: 20000
 save_interval: 10
 keep_last: 10
@@ -23,6 +23,7 @@ env:
   clamp_targets: true
   target_limits: hard
   reference_root_motion: true
+  anchor_position_error: true
   reset_noise:
     xy: 0.05
     z: 0.01
