@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from m3imic_controller.state_inputs import InputRejected
+from m3imic_controller.state_inputs import InputRejected, unit_quaternion_wxyz
 from m3imic_core import rotations as rot
 
 #: odometry farther than this from its origin is not a robot's pelvis in a lab [m]
@@ -39,10 +39,7 @@ def parse_odometry(position, orientation_xyzw) -> tuple[np.ndarray, np.ndarray]:
         raise InputRejected(
             f"odometry: position {np.round(p, 1).tolist()} m is beyond +/-{MAX_ODOMETRY_RANGE:g} m"
         )
-    n = float(np.linalg.norm(q))
-    if abs(n - 1.0) > 0.1:
-        raise InputRejected(f"odometry: orientation has norm {n:.3g}, not a unit quaternion")
-    return p, rot.xyzw_to_wxyz(q / n)
+    return p, unit_quaternion_wxyz(q, "odometry")
 
 
 @dataclass

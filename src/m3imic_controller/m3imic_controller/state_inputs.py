@@ -125,10 +125,16 @@ def parse_imu(orientation_xyzw, angular_velocity) -> tuple[np.ndarray, np.ndarra
             f"/imu: angular_velocity.{'xyz'[big[0]]} = {w[big[0]]:.3g} rad/s is beyond the "
             f"gyro's +/-{MAX_GYRO:g} rad/s"
         )
-    n = float(np.linalg.norm(q))
+    return unit_quaternion_wxyz(q, "/imu"), w
+
+
+def unit_quaternion_wxyz(q_xyzw: np.ndarray, source: str) -> np.ndarray:
+    """A finite (x, y, z, w) orientation of ``source`` -> the wxyz unit quaternion; one whose norm is
+    more than 10 % off 1 is no rounding error and is rejected."""
+    n = float(np.linalg.norm(q_xyzw))
     if abs(n - 1.0) > 0.1:
-        raise InputRejected(f"/imu: orientation has norm {n:.3g}, not a unit quaternion")
-    return rot.xyzw_to_wxyz(q / n), w
+        raise InputRejected(f"{source}: orientation has norm {n:.3g}, not a unit quaternion")
+    return rot.xyzw_to_wxyz(q_xyzw / n)
 
 
 @dataclass
