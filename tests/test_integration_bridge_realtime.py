@@ -103,7 +103,7 @@ def _estop_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.ndarray]]
     to every motor and keeps it so, sealed and finite."""
     from std_msgs.msg import Bool
 
-    from m3imic_controller.node import LATCHED  # the QoS the policy node takes the E-stop with
+    from m3imic_controller.qos import LATCHED  # the QoS the policy node takes the E-stop with
 
     pub = run.monitor.node.create_publisher(Bool, "/policy/estop", LATCHED)
     n0 = len(lowcmds)

@@ -98,7 +98,7 @@ def test_faults_reference_restart_flood_readme_examples_estop_policy_stop(
     from std_msgs.msg import Bool
     from std_srvs.srv import Trigger
 
-    from m3imic_controller.node import LATCHED
+    from m3imic_controller.qos import LATCHED
     from m3imic_msgs.msg import EndEffectorReference, JointCommand, RobotJointFrame, RobotReference
 
     # the walk clip's right shoulder yaw stays ~0.65 rad from the default pose, beyond the node's default

@@ -626,7 +626,10 @@ class PolicyController:
             far = self.safety.too_far(st, ref)
         return Inputs(
             state_ok=state_ok,
-            state_missing=self._odometry_missing(now) if self._joints_imu_fresh(st, now) else "",
+            # the state is whole, or lacks only odometry (joints and IMU fresh), or is lost
+            state_missing=""
+            if state_ok or not self._joints_imu_fresh(st, now)
+            else self._odometry_missing(now),
             reference_ok=ref is not None,
             reference_missing="" if ref is not None else self.why_no_reference(now),
             reference_close=not far,

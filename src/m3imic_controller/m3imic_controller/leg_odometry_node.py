@@ -14,17 +14,12 @@ import sys
 
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu, JointState
 
+from m3imic_controller import qos
 from m3imic_controller.leg_odometry import LegOdometry
 from m3imic_controller.state_inputs import InputRejected, JointStateMapper, parse_imu
 from m3imic_ros.node_main import run_node
-
-#: sensor streams in and out: the newest sample only, never wait (as policy_node's)
-SENSOR_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT
-)
 
 
 class LegOdometryNode(Node):
@@ -36,9 +31,9 @@ class LegOdometryNode(Node):
         self._mapper = JointStateMapper()
         self._quat = None  # the newest valid IMU orientation, wxyz
         self.dropped = 0
-        self.pub = self.create_publisher(Odometry, "/odom", SENSOR_QOS)
-        self.create_subscription(Imu, "/imu", self.on_imu, SENSOR_QOS)
-        self.create_subscription(JointState, "/joint_states", self.on_joint_state, SENSOR_QOS)
+        self.pub = self.create_publisher(Odometry, "/odom", qos.SENSOR)
+        self.create_subscription(Imu, "/imu", self.on_imu, qos.SENSOR)
+        self.create_subscription(JointState, "/joint_states", self.on_joint_state, qos.SENSOR)
         self._msg = Odometry()
         self._msg.header.frame_id, self._msg.child_frame_id = self.frame_id, self.child_frame_id
 

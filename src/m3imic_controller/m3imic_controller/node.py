@@ -18,13 +18,12 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import Bool
 from std_srvs.srv import SetBool, Trigger
 
-from m3imic_controller import node_parameters, realtime, status_report
+from m3imic_controller import node_parameters, qos, realtime, status_report
 from m3imic_controller import tick_scheduler as ts
 from m3imic_controller.command_message import CommandMessage
 from m3imic_controller.controller import PolicyController
@@ -38,23 +37,6 @@ from m3imic_ros import convert
 from m3imic_ros.node_main import make_executor, run_node
 from m3imic_ros.references import MESSAGE_TYPES as REFERENCE_TYPES
 
-
-def _qos(depth: int, best_effort: bool = False, latched: bool = False) -> QoSProfile:
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=depth,
-        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
-
-
-SENSOR_QOS = _qos(1, best_effort=True)  # sensor streams: the newest sample only, never wait
-LATEST_RELIABLE = _qos(1)  # references: reliable, but a queued old window is worse than none
-# commands: the writer keeps the last few, so that a slower extra reader (a logger, rosbag, the
-# bringup monitor) is not robbed of one the next replaced; each reader picks its own depth
-COMMAND_QOS = _qos(10)
-LATCHED = _qos(1, latched=True)  # E-stop: one asserted before this node started still applies
-STATUS_QOS = _qos(10)
 LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN, "ERROR": DiagnosticStatus.ERROR}
 
 
@@ -102,7 +84,7 @@ class PolicyNode(Node):
         for text in warnings:
             log.warn(text)
         self._cmd_msg = CommandMessage(self.runner.joint_names)
-        self.pub_cmd = self.create_publisher(JointCommand, "/joint_command", COMMAND_QOS)
+        self.pub_cmd = self.create_publisher(JointCommand, "/joint_command", qos.COMMAND)
         self.sched = ts.TickScheduler(
             self.ctl,
             settings,
@@ -115,8 +97,8 @@ class PolicyNode(Node):
         self.lock = self.sched.lock  # every callback that touches the controller holds it
         self._syncing = False  # the modality parameter follows a service switch (no 2nd switch)
 
-        self.create_subscription(JointState, "/joint_states", self.on_joint_state, SENSOR_QOS)
-        self.create_subscription(Imu, "/imu", self.on_imu, SENSOR_QOS)
+        self.create_subscription(JointState, "/joint_states", self.on_joint_state, qos.SENSOR)
+        self.create_subscription(Imu, "/imu", self.on_imu, qos.SENSOR)
         if self.runner.anchor_position_error:
             if not cfg.odometry_topic:
                 raise artifact.ArtifactError(
@@ -124,7 +106,7 @@ class PolicyNode(Node):
                     "pelvis's odometry: set odometry_topic (a state estimator's nav_msgs/Odometry; "
                     "the sim publishes /sim/ground_truth/odom)"
                 )
-            self.create_subscription(Odometry, cfg.odometry_topic, self.on_odometry, SENSOR_QOS)
+            self.create_subscription(Odometry, cfg.odometry_topic, self.on_odometry, qos.SENSOR)
         # all three (a switch needs the new modality's reference before it happens), as serialized
         # bytes: deserialized only when used, so a flood costs a copy per message, not a parse
         for m, t in REFERENCE_TYPES.items():
@@ -132,12 +114,12 @@ class PolicyNode(Node):
                 t,
                 f"/reference/{m}",
                 lambda data, m=m: self.sched.on_serialized_reference(m, data),
-                LATEST_RELIABLE,
+                qos.LATEST_RELIABLE,
                 raw=True,
             )
-        self.create_subscription(Bool, "/policy/estop", self.on_estop_topic, LATCHED)
-        self.pub_status = self.create_publisher(PolicyStatus, "/policy/status", STATUS_QOS)
-        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS_QOS)
+        self.create_subscription(Bool, "/policy/estop", self.on_estop_topic, qos.LATCHED)
+        self.pub_status = self.create_publisher(PolicyStatus, "/policy/status", qos.STATUS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "/diagnostics", qos.STATUS)
         self.create_service(Trigger, "/policy/enable", lambda q, r: self._call(self.ctl.enable, r))
         self.create_service(
             Trigger, "/policy/disable", lambda q, r: self._call(self.ctl.disable, r)

@@ -7,7 +7,7 @@ is read), rebuilds the network from code, runs ``encode(window, modality)``
 once per reference window and ``act(latent, proprio)`` per tick (or
 ``forward`` when asked: the same numbers), and composes the low-level
 command: ``q* = default + scale * clip(action, +/- clip)`` clamped to the
-soft joint limits, ``kp``/``kd`` from the artifact's metadata. The network
+range training clamped to (the artifact's ``target_limits``: soft or hard), ``kp``/``kd`` from the artifact's metadata. The network
 runs in NumPy (:class:`m3imic_core.numpy_policy.NumpyPolicy`, about half the
 time of a torch call at batch 1) after it has given the torch twin's numbers
 on random inputs at load; with ``backend="torch"`` in
@@ -233,11 +233,11 @@ class PolicyRunner:
 
     # ------------------------------------------------------------ commands
     def clamp(self, q: np.ndarray) -> np.ndarray:
-        """Clamp position targets into the soft joint limits (a new array)."""
+        """Clamp position targets into the artifact's target limits (a new array)."""
         return np.minimum(np.maximum(q, self.q_min), self.q_max)
 
     def target_from_action(self, action: np.ndarray) -> np.ndarray:
-        """``clamp(default + scale · clip(action))``: training's action -> target map, then the soft limits."""
+        """``clamp(default + scale · clip(action))``: training's action -> target map, then the target limits."""
         t = np.maximum(
             np.asarray(action, dtype=np.float64), -self.clip
         )  # np.clip without its Python wrapper
@@ -252,7 +252,7 @@ class PolicyRunner:
         return (np.asarray(q, dtype=np.float64) - self.default) / self.scale
 
     def position_command(self, q: np.ndarray) -> JointCommand:
-        """Nominal-gain position command to ``q`` (clamped to the soft limits).
+        """Nominal-gain position command to ``q`` (clamped to the target limits).
 
         velocity, effort, kp and kd are the runner's own read-only arrays (validated at load), shared.
         """
@@ -268,7 +268,7 @@ class PolicyRunner:
         return JointCommand.damping(self.kd)
 
     def safe(self, cmd: JointCommand) -> tuple[JointCommand, str]:
-        """``cmd`` if it validates and lies in the soft limits, else the damping command and why.
+        """``cmd`` if it validates and lies in the target limits, else the damping command and why.
 
         One vectorised check on the fast path; :func:`validate_command` (which
         names the first bad field and joint) only runs when it fails. A command
@@ -309,4 +309,7 @@ class PolicyRunner:
             validate_command(cmd)
         except ValueError as e:
             return self.damping_command(), str(e)
-        return self.damping_command(), "position target outside the soft joint limits"
+        return (
+            self.damping_command(),
+            f"position target outside the {self.target_limits} joint limits",
+        )
