@@ -53,7 +53,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from m3imic_core import artifact, layout, tracking_metrics
+from m3imic_core import artifact, layout, robot, tracking_metrics
 from m3imic_train import terms
 from m3imic_train.env import M3imicEnv
 from m3imic_train.env_config import EnvConfig
@@ -68,6 +68,13 @@ FAILURE_REASONS = (
     "end_effector_height",
     "anchor_drift",
     "orientation_45",
+)
+#: which end effector ended an ``end_effector_height`` failure, and how: "<body> low" (the robot's
+#: below the reference's) or "<body> high"; index ``2 * body + (1 if high)`` over TERMINATION_BODIES
+END_EFFECTOR_FAILURES = tuple(
+    f"{name.removesuffix('_link').replace('_roll', '').replace('_yaw', '')} {side}"
+    for name in robot.TERMINATION_BODIES
+    for side in ("low", "high")
 )
 #: episodes whose reference pelvis moves less than this (m) have no travel ratio
 MIN_TRAVEL_M = 0.5
@@ -106,6 +113,9 @@ class EpisodeMetrics:
     travel: (
         np.ndarray
     )  # (E,) robot / reference horizontal pelvis displacement over the episode (NaN: < 0.5 m)
+    end_effector: (
+        np.ndarray
+    )  # (E,) index into END_EFFECTOR_FAILURES of an end_effector_height first failure, else -1
 
     def summary(self, mask: np.ndarray | None = None) -> dict[str, float]:
         """Means over the episodes (those where ``mask`` is true, if given)."""
@@ -127,6 +137,11 @@ class EpisodeMetrics:
                 r: int((self.failure[m] == i).sum())
                 for i, r in enumerate(FAILURE_REASONS)
                 if (self.failure[m] == i).any()
+            },
+            "end_effector_failures": {
+                r: int((self.end_effector[m] == i).sum())
+                for i, r in enumerate(END_EFFECTOR_FAILURES)
+                if (self.end_effector[m] == i).any()
             },
         }
 
@@ -156,6 +171,8 @@ def run_episodes(
     active = torch.ones(N, dtype=torch.bool)
     failed = torch.zeros(N, dtype=torch.bool)
     reason = torch.full((N,), -1, dtype=torch.long)
+    end_effector = torch.full((N,), -1, dtype=torch.long)
+    ee_reason = FAILURE_REASONS.index("end_effector_height")
     sums = {k: torch.zeros(N) for k in ("mpkpe", "mpjae", "vel", "speed", "ref_speed")}
     steps = torch.zeros(N)
     curve = []
@@ -207,6 +224,12 @@ def run_episodes(
                 )
                 if hit is not None:
                     reason = torch.where(first & hit, i, reason)
+            ee_first = first & (reason == ee_reason)
+            if ee_first.any():  # the end effector furthest off, and whether it was below or above
+                err = terms.end_effector_height_error(s)  # reference minus robot
+                body = err.abs().argmax(-1)
+                high = err.gather(-1, body[:, None])[:, 0] < 0
+                end_effector = torch.where(ee_first, 2 * body + high.long(), end_effector)
             failed |= ended & ~extras["time_outs"]
             failed |= active & env.last_orientation_violation
             active &= ~dones
@@ -233,6 +256,7 @@ def run_episodes(
         error_curve_mm=np.array(curve),
         clip=clip.numpy(),
         failure=reason.numpy(),
+        end_effector=end_effector.numpy(),
         drift_m=torch.linalg.norm(last[0] - last[1], dim=-1).numpy(),
         travel=travel.numpy(),
     )
@@ -380,6 +404,18 @@ def markdown_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _failures(r: dict) -> str:
+    """'reason count, ...', the end-effector failures broken down by body: 'end_effector_height 12
+    (left_wrist low 7, right_ankle high 5)'."""
+    parts = []
+    for k, v in r.get("failures", {}).items():
+        ee = r.get("end_effector_failures", {})
+        if k == "end_effector_height" and ee:
+            v = f"{v} ({', '.join(f'{b} {n}' for b, n in ee.items())})"
+        parts.append(f"{k} {v}")
+    return ", ".join(parts)
+
+
 def category_table(results: dict) -> str:
     """The same metrics per motion category (:data:`CATEGORIES`), split and modality, with the
     failures' first reasons: where a policy that walks still falls."""
@@ -395,7 +431,7 @@ def category_table(results: dict) -> str:
             for mod in layout.MODALITIES:
                 r = cats.get(mod, {}).get(c)
                 if r:
-                    why = ", ".join(f"{k} {v}" for k, v in r.get("failures", {}).items())
+                    why = _failures(r)
                     lines.append(f"| {split} | {c} | {MODALITY_NAMES[mod]} | {_row(r)} {why} |")
     return "\n".join(lines) + "\n"
 
@@ -424,7 +460,7 @@ def per_clip_table(results: dict) -> str:
             succ = " | ".join(f"{r['success_pct']:.0f}" if r else "" for r in rows)
             vel = " | ".join(f"{r['vel_mps']:.2f}" if r else "" for r in rows)
             sp = f"{clips[name]['speed_mps']:.2f} / {clips[name]['ref_speed_mps']:.2f}"
-            why = ", ".join(f"{r} {k}" for r, k in clips[name].get("failures", {}).items())
+            why = _failures(clips[name])
             lines.append(f"| {name} | {clips[name]['episodes']} | {succ} | {vel} | {sp} | {why} |")
     return "\n".join(lines) + "\n"
 

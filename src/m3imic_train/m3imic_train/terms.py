@@ -112,6 +112,15 @@ def body_ang_vel(s: TrackingState, sigma: float) -> torch.Tensor:
     return _exp(err, sigma)
 
 
+def joint_position(s: TrackingState, sigma: float) -> torch.Tensor:
+    """Joint angles against the reference's, squared error averaged over the 29 joints. Off by
+    default (not in the method's table, where only bodies are tracked). Why it is there: with the
+    body terms alone (σ 0.3 m, averaged over 14 bodies) the policies walked with their own short,
+    quick steps (knee swing half the reference's) and let the arms do what balance asked, 0.4-0.8
+    rad off the reference's on dance (docs/training_log.md, `general_v13`)."""
+    return _exp((s.ref_joint_pos - s.joint_pos).square().mean(-1), sigma)
+
+
 def action_rate(s: TrackingState, sigma: float = 0.0) -> torch.Tensor:
     return (s.action - s.last_action).square().sum(-1)
 
@@ -151,6 +160,7 @@ REWARD_TERMS: dict[str, tuple] = {
         0.0,
         0.1,
     ),  # off: an option, see end_effector_height
+    "joint_position": (joint_position, 0.0, 0.5),  # off: an option, see joint_position
 }
 
 

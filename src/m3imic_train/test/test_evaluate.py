@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 
@@ -82,10 +83,12 @@ def test_per_clip_splits_episodes_by_their_clip():
         failure=np.array([-1, 4, -1, -1]),
         drift_m=np.array([0.1, 0.3, 0.0, 2.0]),
         travel=np.array([1.0, 0.5, np.nan, np.nan]),
+        end_effector=np.full(4, -1),
     )
     per = m.per_clip(["a", "b", "c", "never_started"])
     assert list(per) == ["a", "b", "c"]
     assert per["b"].pop("failures") == {"orientation_45": 1}
+    assert per["b"].pop("end_effector_failures") == {}
     assert per["b"] == pytest.approx(
         {
             "episodes": 2,
@@ -146,6 +149,10 @@ def test_failed_episodes_say_why(tiny):
         "orientation",
         "end_effector_height",
     }  # it fell: a training termination
+    # each end-effector failure names the end effector furthest off, and the side
+    ee = m.summary()["end_effector_failures"]
+    assert sum(ee.values()) == counts.get("end_effector_height", 0)
+    assert set(ee) <= set(evaluate.END_EFFECTOR_FAILURES)
 
     # the paper's criterion alone: no training terminations, the episode ends at the first 45 deg violation
     cfg.terminations = terms.TerminationConfig(
@@ -280,6 +287,43 @@ def test_drift_and_travel_see_a_robot_left_behind():
     assert m.travel[0] == pytest.approx(0.0) and np.isnan(
         m.travel[1]
     )  # env 1's reference does not travel
+
+
+class _DroppedWristEnv(_StandStillEnv):
+    """As :class:`_StandStillEnv`, but at step 3 env 0's left wrist is 0.4 m below the reference's
+    and env 1's right ankle 0.3 m above it, and both end by the end-effector termination."""
+
+    def step(self, action):
+        obs, rew, done, extras = super().step(action)
+        if self.k == 3:
+            from m3imic_core import robot
+
+            s = self.last_tracking_state
+            body_pos = s.body_pos.clone()
+            wrist = robot.TRACKED_BODIES.index("left_wrist_yaw_link")
+            ankle = robot.TRACKED_BODIES.index("right_ankle_roll_link")
+            body_pos[0, wrist, 2] -= 0.4
+            body_pos[1, ankle, 2] += 0.3
+            self.last_tracking_state = dataclasses.replace(s, body_pos=body_pos)
+            self.last_failures = {"end_effector_height": torch.ones(2, dtype=torch.bool)}
+            done = torch.ones(2, dtype=torch.bool)
+            extras = {"time_outs": torch.zeros(2, dtype=torch.bool)}
+        return obs, rew, done, extras
+
+
+def test_end_effector_failures_name_the_body_and_side():
+    m = evaluate.run_episodes(
+        _DroppedWristEnv(), lambda ref, proprio, mod: torch.zeros(2, 29), "robot"
+    )
+    assert not m.success.any()
+    names = [evaluate.END_EFFECTOR_FAILURES[i] for i in m.end_effector]
+    assert names == ["left_wrist low", "right_ankle high"]
+    summary = m.summary()
+    assert summary["failures"] == {"end_effector_height": 2}
+    assert summary["end_effector_failures"] == {"right_ankle high": 1, "left_wrist low": 1}
+    assert evaluate._failures(summary) == (
+        "end_effector_height 2 (right_ankle high 1, left_wrist low 1)"
+    )
 
 
 def test_from_still_starts_every_episode_in_the_reference_pose_at_zero_velocity(tiny, tmp_path):

@@ -210,6 +210,16 @@ def test_rewards_on_hand_built_errors():
         terms.end_effector_height(s, 0.1), torch.exp(torch.tensor([-(0.2**2) / 4 / 0.01]))
     )
     assert "end_effector_height" not in terms.compute_rewards(s, {}, dt=1.0)[1]
+    # a knee 0.58 rad short of the reference's: the joint term sees it as a 29th of the error
+    s = _perfect_state(1)
+    torch.testing.assert_close(terms.joint_position(s, 0.5), torch.ones(1))
+    s.joint_pos = s.joint_pos.clone()
+    s.joint_pos[0, robot.JOINT_NAMES.index("left_knee_joint")] -= 0.58
+    expected = torch.exp(torch.tensor([-(0.58**2) / 29 / 0.25]))
+    torch.testing.assert_close(terms.joint_position(s, 0.5), expected)
+    assert "joint_position" not in terms.compute_rewards(s, {}, dt=1.0)[1]
+    _, parts = terms.compute_rewards(s, {"joint_position": 1.0}, dt=0.02)
+    torch.testing.assert_close(parts["joint_position"], 0.02 * expected)
 
 
 def test_reward_sigmas_override_the_table():
