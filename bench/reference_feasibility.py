@@ -36,7 +36,13 @@ from m3imic_core import artifact, robot, scene
 from m3imic_core import torch_rotations as tr
 from m3imic_train import terms
 from m3imic_train.env import M3imicEnv
-from m3imic_train.evaluate import OBS_GROUP, category_of, evaluation_env_config, even_segments
+from m3imic_train.evaluate import (
+    OBS_GROUP,
+    category_of,
+    evaluation_env_config,
+    even_segments,
+    worst_end_effector,
+)
 from m3imic_train.motion_library import MotionLibrary
 
 
@@ -164,12 +170,13 @@ def failure_anatomy(
                 frame = lib.clip_start[env.clip] + env.t + 1  # the frame this step tracks
                 obs, _, dones, _ = env.step(policy(obs[OBS_GROUP["robot"]], obs["proprio"], 0))
                 visited.append(frame[active])
-                err = terms.end_effector_height_error(env.last_tracking_state)
+                body, high = worst_end_effector(
+                    terms.end_effector_height_error(env.last_tracking_state)
+                )
                 hit = env.last_failures["end_effector_height"] & active
                 for e in hit.nonzero().flatten().tolist():
-                    b = int(err[e].abs().argmax())
-                    side = "too low" if err[e, b] > 0 else "too high"
-                    failures.append((robot.TERMINATION_BODIES[b], side, int(frame[e])))
+                    side = "too high" if high[e] else "too low"
+                    failures.append((robot.TERMINATION_BODIES[int(body[e])], side, int(frame[e])))
                 active &= ~dones
                 if not active.any():
                     break

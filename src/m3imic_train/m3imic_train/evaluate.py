@@ -154,6 +154,14 @@ class EpisodeMetrics:
         }
 
 
+def worst_end_effector(err: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """From (N, 4) end-effector height errors (reference minus robot, ``terms.
+    end_effector_height_error``): the index into TERMINATION_BODIES of the one furthest off, and
+    whether the robot's is above the reference's."""
+    body = err.abs().argmax(-1)
+    return body, err.gather(-1, body[:, None])[:, 0] < 0
+
+
 def run_episodes(
     env: M3imicEnv,
     policy,
@@ -226,9 +234,7 @@ def run_episodes(
                     reason = torch.where(first & hit, i, reason)
             ee_first = first & (reason == ee_reason)
             if ee_first.any():  # the end effector furthest off, and whether it was below or above
-                err = terms.end_effector_height_error(s)  # reference minus robot
-                body = err.abs().argmax(-1)
-                high = err.gather(-1, body[:, None])[:, 0] < 0
+                body, high = worst_end_effector(terms.end_effector_height_error(s))
                 end_effector = torch.where(ee_first, 2 * body + high.long(), end_effector)
             failed |= ended & ~extras["time_outs"]
             failed |= active & env.last_orientation_violation
