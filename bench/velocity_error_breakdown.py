@@ -28,7 +28,7 @@ import torch
 from m3imic_core import artifact, robot
 from m3imic_core import tracking_metrics as tm
 from m3imic_train.env import M3imicEnv
-from m3imic_train.evaluate import OBS_GROUP, evaluation_env_config
+from m3imic_train.evaluate import episode_steps, evaluation_env_config
 from m3imic_train.motion_library import MotionLibrary
 
 #: hip pitch and knee of both legs: the joints whose swing sets the step length
@@ -63,25 +63,20 @@ def main() -> int:
     cfg = evaluation_env_config(meta, a.num_envs, seed=1)
     env = M3imicEnv(cfg, lib)
     v, r, alive, gait = [], [], [], []
-    active = torch.ones(a.num_envs, dtype=torch.bool)
     try:
-        obs = env.get_observations()
-        with torch.inference_mode():
-            for _ in range(a.steps):
-                obs, _, dones, _ = env.step(policy(obs[OBS_GROUP["robot"]], obs["proprio"], 0))
-                s = env.last_tracking_state
-                v.append(s.body_lin_vel[:, tm.ANCHOR].clone())
-                r.append(s.ref_body_lin_vel[:, tm.ANCHOR].clone())
-                gait.append(
-                    (
-                        s.joint_pos[:, LEG_JOINTS],
-                        s.ref_joint_pos[:, LEG_JOINTS],
-                        s.body_pos[:, FEET],
-                        s.ref_body_pos[:, FEET],
-                    )
+        for active in episode_steps(env, policy, max_steps=a.steps):
+            s = env.last_tracking_state
+            v.append(s.body_lin_vel[:, tm.ANCHOR].clone())
+            r.append(s.ref_body_lin_vel[:, tm.ANCHOR].clone())
+            gait.append(
+                (
+                    s.joint_pos[:, LEG_JOINTS],
+                    s.ref_joint_pos[:, LEG_JOINTS],
+                    s.body_pos[:, FEET],
+                    s.ref_body_pos[:, FEET],
                 )
-                alive.append(active.clone())
-                active &= ~dones
+            )
+            alive.append(active)
     finally:
         env.close()
     V, R, M = torch.stack(v), torch.stack(r), torch.stack(alive)  # (T, N, 3), (T, N, 3), (T, N)

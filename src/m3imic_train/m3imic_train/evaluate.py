@@ -46,6 +46,7 @@ import argparse
 import json
 import math
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -152,6 +153,25 @@ class EpisodeMetrics:
             for c, name in enumerate(clip_names)
             if (self.clip == c).any()
         }
+
+
+def episode_steps(
+    env: M3imicEnv, policy, modality: str = "robot", max_steps: int | None = None
+) -> Iterator[torch.Tensor]:
+    """Step one episode per environment from where it stands, yielding after each step which
+    environments were still in their first episode before it (``env.last_tracking_state`` holds
+    that step's state); ends when every episode has, or after ``max_steps``. For studies that
+    record more than :func:`run_episodes` does."""
+    m_idx = layout.MODALITIES.index(modality)
+    active = torch.ones(env.num_envs, dtype=torch.bool)
+    obs = env.get_observations()
+    for _ in range(max_steps or env.max_episode_length):
+        with torch.inference_mode():  # not held across the yield: the caller's code is its own
+            obs, _, dones, _ = env.step(policy(obs[OBS_GROUP[modality]], obs["proprio"], m_idx))
+        yield active.clone()
+        active &= ~dones
+        if not active.any():
+            return
 
 
 def worst_end_effector(err: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

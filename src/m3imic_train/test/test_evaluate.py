@@ -351,3 +351,13 @@ def test_from_still_starts_every_episode_in_the_reference_pose_at_zero_velocity(
             from_rest=True,
             from_still=True,
         )
+
+
+def test_episode_steps_yield_until_every_first_episode_ended():
+    """One yield per step with the environments still in their first episode; the dropped-wrist
+    episodes end at step 3, the standing ones run to the time-out, or to ``max_steps``."""
+    zero = lambda ref, proprio, mod: torch.zeros(2, 29)  # noqa: E731
+    actives = list(evaluate.episode_steps(_DroppedWristEnv(), zero))
+    assert len(actives) == 3 and all(a.all() for a in actives)
+    assert len(list(evaluate.episode_steps(_StandStillEnv(), zero))) == 100
+    assert len(list(evaluate.episode_steps(_StandStillEnv(), zero, max_steps=7))) == 7
