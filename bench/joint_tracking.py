@@ -62,6 +62,14 @@ def rollout(policy, meta: dict, lib: MotionLibrary, num_envs: int, seed: int):
     return torch.stack(q).numpy(), torch.stack(q_ref).numpy(), torch.stack(alive).numpy(), env.dt
 
 
+def knee_peaks(q: np.ndarray, dt: float) -> int:
+    """Knee flexion peaks of both knees in one episode's (T, 29) joint angles: its steps."""
+    return sum(
+        len(find_peaks(q[:, k], prominence=PEAK_PROMINENCE, distance=PEAK_DISTANCE_S / dt)[0])
+        for k in KNEES
+    )
+
+
 def per_episode(q: np.ndarray, q_ref: np.ndarray, alive: np.ndarray, dt: float) -> dict:
     """Per joint: |err|, bias over all steps; amplitude, corr, and the knees' cadence per episode."""
     err = np.where(alive[..., None], q - q_ref, np.nan)
@@ -76,19 +84,9 @@ def per_episode(q: np.ndarray, q_ref: np.ndarray, alive: np.ndarray, dt: float) 
         amp.append(np.where(sr > 1e-3, sa / np.maximum(sr, 1e-3), np.nan))
         cov = ((a - a.mean(0)) * (r - r.mean(0))).mean(0)
         corr.append(np.where((sa > 1e-4) & (sr > 1e-3), cov / np.maximum(sa * sr, 1e-9), np.nan))
-        peaks = [
-            [
-                len(
-                    find_peaks(x[:, k], prominence=PEAK_PROMINENCE, distance=PEAK_DISTANCE_S / dt)[
-                        0
-                    ]
-                )
-                for k in KNEES
-            ]
-            for x in (a, r)
-        ]
-        if sum(peaks[1]) >= 2:  # the reference steps
-            cadence.append(sum(peaks[0]) / sum(peaks[1]))
+        robot_steps, ref_steps = knee_peaks(a, dt), knee_peaks(r, dt)
+        if ref_steps >= 2:  # the reference steps
+            cadence.append(robot_steps / ref_steps)
     out["amplitude"] = np.nanmean(np.array(amp), axis=0) if amp else np.full(29, np.nan)
     out["corr"] = np.nanmean(np.array(corr), axis=0) if corr else np.full(29, np.nan)
     out["cadence"] = float(np.mean(cadence)) if cadence else float("nan")

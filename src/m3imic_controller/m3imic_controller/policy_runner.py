@@ -7,9 +7,10 @@ is read), rebuilds the network from code, runs ``encode(window, modality)``
 once per reference window and ``act(latent, proprio)`` per tick (or
 ``forward`` when asked: the same numbers), and composes the low-level
 command: ``q* = default + scale * clip(action, +/- clip)`` clamped to the
-range training clamped to (the artifact's ``target_limits``: soft or hard), ``kp``/``kd`` from the artifact's metadata. The network
-runs in NumPy (:class:`m3imic_core.numpy_policy.NumpyPolicy`, about half the
-time of a torch call at batch 1) after it has given the torch twin's numbers
+range training clamped to (the artifact's ``target_limits``: soft or hard),
+``kp``/``kd`` from the artifact's metadata. The network runs in NumPy
+(:class:`m3imic_core.numpy_policy.NumpyPolicy`, about half the time of a
+torch call at batch 1) after it has given the torch twin's numbers
 on random inputs at load; with ``backend="torch"`` in
 :class:`m3imic_core.torch_policy.TorchPolicy`. Nothing that is not finite
 ever leaves here: a non-finite policy output raises
