@@ -49,7 +49,7 @@ rc_result=$?
 echo "[test] ===== pytest tests/ (workspace-level tests) ====="
 TOP_XML="$ROOT/log/toplevel-tests.xml"
 rm -f "$TOP_XML"
-python -m pytest tests -p no:cacheprovider -q -rs --junitxml="$TOP_XML" "$@"
+python -m pytest tests -p no:cacheprovider -q -rsR --junitxml="$TOP_XML" "$@"
 rc_pytest=$?
 
 # A failed step whose failure is not in any JUnit file (crash, build error,

@@ -7,6 +7,7 @@ an ament_cmake test is counted once, from its JUnit file).
 Prints per-file counts, then, as the LAST line:
     tests: P passed, F failed, S skipped
 Exit status: 0 only if F == 0 and P > 0 (zero tests is not a success).
+A test run again by pytest-rerunfailures is counted once, by its last attempt.
 """
 
 import sys
@@ -29,15 +30,20 @@ def count(path):
         return None
     if root.tag not in ("testsuite", "testsuites"):
         return None
-    passed = failed = skipped = 0
+    # A test pytest-rerunfailures ran again appears once per attempt: its last attempt counts.
+    outcomes = {}
     for case in root.iter("testcase"):
         tags = {child.tag for child in case}
         if tags & {"failure", "error"}:
-            failed += 1
+            outcome = "failed"
         elif "skipped" in tags:
-            skipped += 1
+            outcome = "skipped"
         else:
-            passed += 1
+            outcome = "passed"
+        outcomes[(case.get("classname"), case.get("name"))] = outcome
+    passed = sum(o == "passed" for o in outcomes.values())
+    failed = sum(o == "failed" for o in outcomes.values())
+    skipped = sum(o == "skipped" for o in outcomes.values())
     return passed, failed, skipped
 
 

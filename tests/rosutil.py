@@ -34,6 +34,8 @@ import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
+import pytest
+
 REPO_ROOT = Path(__file__).resolve().parents[1]
 INSTALL_DIR = Path(os.environ.get("M3IMIC_INSTALL", REPO_ROOT / "install"))
 
@@ -290,14 +292,17 @@ def assert_tracked_in_real_time(res: dict, max_mpkpe_mm: float) -> None:
     assert res["mpkpe_mm"] < max_mpkpe_mm, f"E_mpkpe {res['mpkpe_mm']:.1f} mm"
 
 
-#: attempts of a real-time teleop run. Six real-time processes share two cores here; a stall of
-#: the robot path (0.3-0.7 s measured, on CI too) ends a run that is otherwise right: the policy
-#: latches DAMPING or the sim damps a robot just released. A second, fresh run separates that from
-#: a fault in the sequence, which fails both; the first attempt's failure is printed.
-TELEOP_ATTEMPTS = 2
+#: for a real-time teleop test: six real-time processes share two cores here, and a stall of the
+#: robot path (0.3-0.7 s measured, on CI too) ends a run that is otherwise right: the policy
+#: latches DAMPING or the sim damps a robot just released. One more run on fresh nodes
+#: (pytest-rerunfailures; ``-rR`` names the test it ran again) separates that from a fault in the
+#: sequence, which fails both.
+RERUN_ON_ROBOT_PATH_STALL = pytest.mark.flaky(
+    reruns=1, only_rerun=["AssertionError", "RuntimeError"]
+)
 
 
-def _teleop_once(cfg, start_node, context) -> dict:
+def run_teleop(cfg, start_node, context) -> dict:
     """``TeleopRun`` start, live phase and result for ``cfg``; asserts it stood and went
     STANDBY -> TRACKING without DAMPING or a non-finite command."""
     from m3imic_bringup.teleop import TeleopRun
@@ -314,18 +319,6 @@ def _teleop_once(cfg, start_node, context) -> dict:
     assert states[states.index("STANDBY") :][:2] == ["STANDBY", "TRACKING"], states
     assert "DAMPING" not in states and res["nonfinite_commands"] == 0, states
     return res
-
-
-def run_teleop(cfg, start_node, context) -> dict:
-    """:func:`_teleop_once`, once more on fresh nodes if the first run fails (``TELEOP_ATTEMPTS``)."""
-    for attempt in range(1, TELEOP_ATTEMPTS + 1):
-        try:
-            return _teleop_once(cfg, start_node, context)
-        except (AssertionError, RuntimeError) as e:
-            if attempt == TELEOP_ATTEMPTS:
-                raise
-            print(f"[teleop] attempt {attempt} of {TELEOP_ATTEMPTS} failed, running again: {e}")
-    raise AssertionError("unreachable")
 
 
 def assert_teleop_latency(res: dict, live_mode: str) -> None:

@@ -85,6 +85,21 @@ def test_summary_counts_and_last_line(tmp_path):
     assert rc == 1
 
 
+def test_summary_counts_a_rerun_test_once_by_its_last_attempt(tmp_path):
+    # pytest-rerunfailures writes one <testcase> per attempt under the same classname and name
+    rc, last = _summary(
+        tmp_path,
+        {
+            "a.xml": """<testsuite name="a">
+              <testcase classname="m" name="t[hold]"/><testcase classname="m" name="t[hold]"/>
+              <testcase classname="m" name="t[delay]"/>
+              <testcase classname="m" name="t[delay]"><failure message="x"/></testcase>
+              <testcase classname="n" name="t[hold]"/></testsuite>""",
+        },
+    )
+    assert (rc, last) == (1, "tests: 2 passed, 1 failed, 0 skipped")
+
+
 def test_summary_zero_tests_is_a_failure(tmp_path):
     rc, last = _summary(tmp_path, {"empty.xml": "<testsuite name='x'/>"})
     assert rc == 1 and last == "tests: 0 passed, 1 failed, 0 skipped"

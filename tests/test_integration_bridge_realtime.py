@@ -129,6 +129,7 @@ def _kill_policy_expect_damping(run: StackRun, lowcmds: list[tuple[float, np.nda
     _assert_sealed_and_finite(lowcmds[n0:])
 
 
+@rosutil.RERUN_ON_ROBOT_PATH_STALL
 @pytest.mark.parametrize("live_mode", ["hold", "delay"])
 def test_teleop_gantry_start_through_the_bridge(live_mode, ros_graph, start_node, tmp_path):
     """The real-robot start: the robot hangs damped behind the bridge, the operator enables the

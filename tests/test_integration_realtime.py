@@ -45,6 +45,7 @@ def test_stack_tracks_in_real_time(modality, ros_graph, start_node, tmp_path):
     rosutil.assert_tracked_in_real_time(res, MAX_MPKPE_MM)
 
 
+@rosutil.RERUN_ON_ROBOT_PATH_STALL
 @pytest.mark.parametrize("live_mode", ["hold", "delay"])
 def test_teleop_starts_on_the_gantry_and_stands_after_release(
     live_mode, ros_graph, start_node, tmp_path
