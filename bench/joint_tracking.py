@@ -30,17 +30,7 @@ from m3imic_train.env import M3imicEnv
 from m3imic_train.evaluate import episode_steps, evaluation_env_config, even_segments
 from m3imic_train.motion_library import MotionLibrary
 
-GROUPS = {
-    "legs": [
-        i for i, n in enumerate(robot.JOINT_NAMES) if n.split("_")[1] in ("hip", "knee", "ankle")
-    ],
-    "waist": [i for i, n in enumerate(robot.JOINT_NAMES) if n.startswith("waist")],
-    "arms": [
-        i
-        for i, n in enumerate(robot.JOINT_NAMES)
-        if n.split("_")[1] in ("shoulder", "elbow", "wrist")
-    ],
-}
+GROUPS = robot.JOINT_GROUPS
 KNEES = [robot.JOINT_NAMES.index(n) for n in ("left_knee_joint", "right_knee_joint")]
 #: a knee flexion peak: at least this prominent (rad) and this far (s) from the last
 PEAK_PROMINENCE, PEAK_DISTANCE_S = 0.15, 0.2

@@ -37,8 +37,8 @@ from m3imic_core import torch_rotations as tr
 from m3imic_train import terms
 from m3imic_train.env import M3imicEnv
 from m3imic_train.evaluate import (
-    OBS_GROUP,
     category_of,
+    episode_steps,
     evaluation_env_config,
     even_segments,
     worst_end_effector,
@@ -161,25 +161,19 @@ def failure_anatomy(
     near = {g: window_any(b, lib) for g, b in bad.items()}
     failures: list[tuple[str, str, int]] = []  # (body, too low / too high, frame)
     visited = []
-    active = torch.ones(num_envs, dtype=torch.bool)
     try:
         env.reset_at_segments(even_segments(lib.num_segments, num_envs, seed))
-        obs = env.get_observations()
-        with torch.inference_mode():
-            for _ in range(env.max_episode_length):
-                frame = lib.clip_start[env.clip] + env.t + 1  # the frame this step tracks
-                obs, _, dones, _ = env.step(policy(obs[OBS_GROUP["robot"]], obs["proprio"], 0))
-                visited.append(frame[active])
-                body, high = worst_end_effector(
-                    terms.end_effector_height_error(env.last_tracking_state)
+        for active in episode_steps(env, policy):
+            visited.append(env.last_frame[active])
+            body, high = worst_end_effector(
+                terms.end_effector_height_error(env.last_tracking_state)
+            )
+            hit = env.last_failures["end_effector_height"] & active
+            for e in hit.nonzero().flatten().tolist():
+                side = "too high" if high[e] else "too low"
+                failures.append(
+                    (robot.TERMINATION_BODIES[int(body[e])], side, int(env.last_frame[e]))
                 )
-                hit = env.last_failures["end_effector_height"] & active
-                for e in hit.nonzero().flatten().tolist():
-                    side = "too high" if high[e] else "too low"
-                    failures.append((robot.TERMINATION_BODIES[int(body[e])], side, int(frame[e])))
-                active &= ~dones
-                if not active.any():
-                    break
     finally:
         env.close()
     seen = torch.cat(visited).numpy()

@@ -42,6 +42,9 @@ from m3imic_core import robot
 
 HORIZON = 10  # H, frames per reference window
 DELTA = 2  # frame spacing inside the window, in 50 fps frames
+#: an action prior's reference frame, the one the next step tracks (one frame ahead), as weights of
+#: the window's first two frames (DELTA frames apart)
+PRIOR_FRAME_WEIGHTS = (1.0 - 1.0 / DELTA, 1.0 / DELTA)
 WINDOW_OFFSETS = tuple(i * DELTA for i in range(HORIZON))  # 0..18
 FRAME_DT = DELTA / robot.MOTION_FPS  # 0.04 s between window frames
 LATENT_DIM = 64

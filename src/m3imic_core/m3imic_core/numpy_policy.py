@@ -5,8 +5,13 @@ weights (``m3imic_train.models``): three encoders ``enc_robot`` /
 ``enc_human`` / ``enc_ee`` and the actor ``mlp`` — each a ``Sequential`` of
 ``Linear`` layers with ELU between them — and the observation normaliser
 ``normalizer`` (``(x - _mean) / (_std + eps)``) on ``[latent ||
-proprioception]``. :func:`parse_weights` checks that layout and is shared by
-this twin and the batched torch one (:mod:`m3imic_core.torch_policy`).
+proprioception]``. A policy trained with an action prior (``action_prior`` in
+its training config) also holds ``prior.decoder`` (the robot decoder) and
+``prior.gain`` (29,): its action is the actor's plus ``gain * (q_next -
+default pose)``, ``q_next`` the decoded reference one frame ahead
+(:func:`prior_frame`). :func:`parse_weights` checks that layout and is shared
+by this twin, the batched torch one (:mod:`m3imic_core.torch_policy`) and the
+ONNX graphs (:mod:`m3imic_core.onnx_policy`).
 
 At batch 1 the same matrix-vector products in NumPy take about half the time
 of a torch call (interpreter and per-operator dispatch,
@@ -66,22 +71,48 @@ def _mlp(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray) -> np.ndarr
     return x
 
 
+def prior_frame(decoded: np.ndarray) -> np.ndarray:
+    """(..., 29) the reference one frame ahead, from (..., 290) decoded robot windows
+    (``layout.PRIOR_FRAME_WEIGHTS`` of the first two frames)."""
+    n = robot.NUM_JOINTS
+    c0, c1 = layout.PRIOR_FRAME_WEIGHTS
+    return c0 * decoded[..., :n] + c1 * decoded[..., n : 2 * n]
+
+
+def _parse_prior(weights: dict[str, np.ndarray]):
+    """``(decoder layers, gain)`` of an artifact with an action prior, None without one."""
+    if not any(k.startswith("prior.") for k in weights):
+        return None
+    decoder = _linear_stack(weights, "prior.decoder")
+    if (
+        decoder[0][0].shape[1] != layout.LATENT_DIM
+        or decoder[-1][0].shape[0] != layout.WINDOW_DIMS["robot"]
+    ):
+        raise LayoutError(
+            f"prior.decoder maps {decoder[0][0].shape[1]} -> {decoder[-1][0].shape[0]}, expected "
+            f"{layout.LATENT_DIM} -> {layout.WINDOW_DIMS['robot']}"
+        )
+    gain = weights.get("prior.gain")
+    if gain is None or np.shape(gain) != (robot.NUM_JOINTS,) or not np.isfinite(gain).all():
+        raise LayoutError(f"prior.gain must be {robot.NUM_JOINTS} finite numbers")
+    return decoder, np.array(gain, dtype=np.float32)
+
+
 def parse_weights(
     weights: dict[str, np.ndarray],
     normalizer_eps: float,
     proprio_dim: int = layout.PROPRIOCEPTION_DIM,
 ):
-    """``(encoders, actor, mean, std + eps)`` of a ``DeployedPolicy`` state dict, float32 copies, checked
-    against the observation layout (``proprio_dim``: the artifact's, :func:`layout.proprioception_dim`);
-    :class:`LayoutError` names the first thing that does not fit."""
-    unknown = sorted(
-        k
-        for k in weights
-        if not k.startswith((*(e + "." for e in ENCODERS), "mlp.", "normalizer."))
-    )
+    """``(encoders, actor, mean, std + eps, prior)`` of a ``DeployedPolicy`` state dict, float32
+    copies, checked against the observation layout (``proprio_dim``: the artifact's,
+    :func:`layout.proprioception_dim`); ``prior``: ``(decoder, gain)`` or None. :class:`LayoutError`
+    names the first thing that does not fit."""
+    known = (*(e + "." for e in ENCODERS), "mlp.", "normalizer.", "prior.decoder.", "prior.gain")
+    unknown = sorted(k for k in weights if not k.startswith(known))
     if unknown:
         raise LayoutError(
-            f"unexpected tensors {unknown[:3]} (a DeployedPolicy has encoders, mlp and normalizer)"
+            f"unexpected tensors {unknown[:3]} (a DeployedPolicy has encoders, mlp, normalizer "
+            "and, with an action prior, prior.decoder and prior.gain)"
         )
     encoders = [_linear_stack(weights, name) for name in ENCODERS]
     actor = _linear_stack(weights, "mlp")
@@ -97,7 +128,7 @@ def parse_weights(
             "normalizer._std (+ eps) must be positive and as long as normalizer._mean"
         )
     _check_sizes(encoders, actor, mean, proprio_dim)
-    return encoders, actor, mean, std_eps
+    return encoders, actor, mean, std_eps, _parse_prior(weights)
 
 
 def _check_sizes(encoders, actor, mean, proprio_dim: int) -> None:
@@ -125,10 +156,12 @@ class NumpyPolicy:
     :meth:`encode` goes back into :meth:`act` unchanged.
     """
 
-    def __init__(self, encoders, actor, mean: np.ndarray, std_eps: np.ndarray):
+    def __init__(self, encoders, actor, mean: np.ndarray, std_eps: np.ndarray, prior=None):
         """The layers :func:`parse_weights` returns (it checks them; :meth:`from_weights` is the way in)."""
         self.encoders = encoders
         self.actor = actor
+        self.prior = prior
+        self.default_q = robot.DEFAULT_JOINT_POS.astype(np.float32)
         self.mean = mean
         self.inv_std = (1.0 / std_eps).astype(
             np.float32
@@ -157,9 +190,14 @@ class NumpyPolicy:
                 np.asarray(proprio, dtype=np.float32).reshape(-1),
             )
         )
+        z = x[: layout.LATENT_DIM].copy()
         x -= self.mean
         x *= self.inv_std
-        return _mlp(self.actor, x)[None]
+        a = _mlp(self.actor, x)
+        if self.prior is not None:
+            decoder, gain = self.prior
+            a += gain * (prior_frame(_mlp(decoder, z)) - self.default_q)
+        return a[None]
 
     def forward(self, window: np.ndarray, proprio: np.ndarray, modality: int) -> np.ndarray:
         return self.act(self.encode(window, modality), proprio)

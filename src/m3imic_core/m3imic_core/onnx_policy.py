@@ -22,7 +22,7 @@ from onnx import TensorProto, helper, numpy_helper
 
 from m3imic_core import layout, robot
 from m3imic_core.artifact import METADATA_KEY, ArtifactError, validate_metadata
-from m3imic_core.numpy_policy import ENCODERS, parse_weights
+from m3imic_core.numpy_policy import ENCODERS, parse_weights, prior_frame
 
 OPSET = 17
 GRAPHS = (*(f"encoder_{m}" for m in layout.MODALITIES), "actor")
@@ -56,12 +56,32 @@ def _model(
     return model
 
 
+def _prior_nodes(prior, action: str, inits: list, nodes: list) -> str:
+    """``action + gain * (q_next - default pose)``, ``q_next`` the decoded window's frames mixed
+    by one constant matrix (numpy_policy.prior_frame); returns the sum's name."""
+    decoder, gain = prior
+    d = _mlp_nodes(decoder, "latent", "prior.decoder", inits, nodes)
+    pick = prior_frame(np.eye(layout.WINDOW_DIMS["robot"], dtype=np.float32)).astype(np.float32)
+    inits += [
+        numpy_helper.from_array(pick, "prior.pick"),
+        numpy_helper.from_array(robot.DEFAULT_JOINT_POS.astype(np.float32), "prior.default_q"),
+        numpy_helper.from_array(gain, "prior.gain"),
+    ]
+    nodes += [
+        helper.make_node("MatMul", [d, "prior.pick"], ["prior.q"]),
+        helper.make_node("Sub", ["prior.q", "prior.default_q"], ["prior.dq"]),
+        helper.make_node("Mul", ["prior.dq", "prior.gain"], ["prior.out"]),
+        helper.make_node("Add", [action, "prior.out"], ["action.with_prior"]),
+    ]
+    return "action.with_prior"
+
+
 def build_models(
     weights: dict[str, np.ndarray], normalizer_eps: float, metadata: dict
 ) -> dict[str, onnx.ModelProto]:
     """The four graphs of a DeployedPolicy state dict (see the module docstring), by name."""
     proprio_dim = layout.proprioception_dim_of(metadata)
-    encoders, actor, mean, std_eps = parse_weights(weights, normalizer_eps, proprio_dim)
+    encoders, actor, mean, std_eps, prior = parse_weights(weights, normalizer_eps, proprio_dim)
     models = {}
     for m, enc in zip(layout.MODALITIES, encoders):
         nodes, inits = [], []
@@ -85,6 +105,8 @@ def build_models(
         numpy_helper.from_array((1.0 / std_eps).astype(np.float32), "inv_std"),
     ]
     x = _mlp_nodes(actor, "xn", "mlp", inits, nodes)
+    if prior is not None:
+        x = _prior_nodes(prior, x, inits, nodes)
     nodes.append(helper.make_node("Identity", [x], ["action"]))
     models["actor"] = _model(
         "actor",

@@ -56,6 +56,22 @@ JOINT_NAMES: tuple[str, ...] = (
 )
 NUM_JOINTS = len(JOINT_NAMES)  # 29
 
+_PARTS = {
+    "legs": ("hip", "knee", "ankle"),
+    "waist": ("waist",),
+    "arms": ("shoulder", "elbow", "wrist"),
+}
+#: joint indices by body part (lists: they index arrays and tensors), for per-part figures
+#: (bench/joint_tracking.py, bench/latent_content.py) and the action prior's joints
+JOINT_GROUPS: dict[str, list[int]] = {
+    group: [
+        i
+        for i, n in enumerate(JOINT_NAMES)
+        if n.removeprefix("left_").removeprefix("right_").split("_")[0] in parts
+    ]
+    for group, parts in _PARTS.items()
+}
+
 # IsaacLab breadth-first order (policy inputs/outputs of the reference code).
 ISAACLAB_JOINT_NAMES: tuple[str, ...] = tuple(
     f"{n}_joint"

@@ -12,8 +12,8 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from m3imic_core import layout
-from m3imic_core.numpy_policy import ENCODERS, parse_weights
+from m3imic_core import layout, robot
+from m3imic_core.numpy_policy import ENCODERS, parse_weights, prior_frame
 
 
 def _sequential(layers: list[tuple[np.ndarray, np.ndarray]]) -> nn.Sequential:
@@ -32,10 +32,16 @@ def _sequential(layers: list[tuple[np.ndarray, np.ndarray]]) -> nn.Sequential:
 class TorchPolicy(nn.Module):
     """``encode(window, modality)``, ``act(latent, proprio)``, ``forward = act(encode(...))`` in float32."""
 
-    def __init__(self, encoders, actor, mean: np.ndarray, std_eps: np.ndarray):
+    def __init__(self, encoders, actor, mean: np.ndarray, std_eps: np.ndarray, prior=None):
         super().__init__()
         self.encoders = nn.ModuleList(_sequential(e) for e in encoders)
         self.mlp = _sequential(actor)
+        self.prior_decoder = None if prior is None else _sequential(prior[0])
+        if prior is not None:
+            self.register_buffer("prior_gain", torch.from_numpy(prior[1].copy()))
+            self.register_buffer(
+                "default_q", torch.as_tensor(robot.DEFAULT_JOINT_POS, dtype=torch.float32)
+            )
         self.register_buffer("mean", torch.from_numpy(mean.copy()))
         self.register_buffer("inv_std", torch.from_numpy((1.0 / std_eps).astype(np.float32)))
         self.requires_grad_(False)
@@ -57,7 +63,11 @@ class TorchPolicy(nn.Module):
         return self.encoders[modality](window)
 
     def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
-        return self.mlp((torch.cat([latent, proprio], dim=-1) - self.mean) * self.inv_std)
+        a = self.mlp((torch.cat([latent, proprio], dim=-1) - self.mean) * self.inv_std)
+        if self.prior_decoder is not None:
+            q = prior_frame(self.prior_decoder(latent))
+            a = a + self.prior_gain * (q - self.default_q)
+        return a
 
     def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
         return self.act(self.encode(window, modality), proprio)

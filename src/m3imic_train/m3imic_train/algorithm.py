@@ -49,9 +49,11 @@ from rsl_rl.algorithms import PPO
 from rsl_rl.utils import reduce_gradients_in_buckets
 from tensordict import TensorDict
 
+from m3imic_core import robot
 from m3imic_train.models import (
     LATENT_KEY,
     OBS_GROUP,
+    PRIOR_KEY,
     M3imicActor,
     M3imicCritic,
     MultiModalAutoencoder,
@@ -145,6 +147,7 @@ class M3imicPPO(PPO):
         update_threads: int | str = 0,
         ae_mixed_precision: bool = False,
         ae_lr_schedule: str = "follow_ppo",
+        prior_ramp_updates: int = 100,
         **kwargs,
     ):
         super().__init__(actor, critic, storage, **kwargs)
@@ -153,6 +156,8 @@ class M3imicPPO(PPO):
         obs[LATENT_KEY] = torch.zeros(
             *obs.batch_size, self._raw_actor.autoencoder.latent_dim, device=self.device
         )
+        if self._raw_actor.prior_joints:  # and for the action prior (see act)
+            obs[PRIOR_KEY] = torch.zeros(*obs.batch_size, robot.NUM_JOINTS, device=self.device)
         #: bfloat16 autocast for the autoencoder update (only where the CPU/GPU computes bf16 natively)
         self.ae_mixed_precision = ae_mixed_precision and bf16_is_fast(self.device)
         #: autoencoder epochs per update (None: as PPO's, the method's setting)
@@ -184,6 +189,8 @@ class M3imicPPO(PPO):
         self._updates_done = 0  # counted while ramping only
         self._base_lr = self.learning_rate
         self._base_ae_lr = ae_learning_rate
+        #: updates over which the actor's action prior (if it has one) ramps from 0 to 1
+        self.prior_ramp_updates = prior_ramp_updates
 
     def warm_up_learning_rates(self) -> None:
         """Cap the learning rates at ``(k+1)/N`` of their set values for the k-th of N first updates.
@@ -207,11 +214,22 @@ class M3imicPPO(PPO):
         """PPO's act with the robot latent encoded once and carried along with the observation."""
         obs = obs.copy()  # shallow: the env's own TensorDict is left as it is
         obs[LATENT_KEY] = self.ae.encode("robot", obs[OBS_GROUP["robot"]]).detach()
+        if self._raw_actor.prior_joints:
+            obs[PRIOR_KEY] = self._raw_actor.action_prior(obs[LATENT_KEY])
         return super().act(obs)
+
+    def step_action_prior(self) -> None:
+        """The action prior's weight one ramp step further (after an update: the rollout and its
+        update see one weight)."""
+        actor = self._raw_actor
+        if actor.prior_joints:
+            actor.prior_weight.add_(1.0 / self.prior_ramp_updates).clamp_(max=1.0)
 
     def update(self) -> dict[str, float]:
         # take the rollout's observations before PPO.update clears the storage
-        observations = self.storage.observations.exclude(LATENT_KEY).flatten(0, 1).clone()
+        observations = (
+            self.storage.observations.exclude(LATENT_KEY, PRIOR_KEY).flatten(0, 1).clone()
+        )
         threads = torch.get_num_threads()
         self.warm_up_learning_rates()
         try:
@@ -224,6 +242,7 @@ class M3imicPPO(PPO):
             return self._update(observations)
         finally:
             torch.set_num_threads(threads)
+            self.step_action_prior()
 
     def _update(self, observations: TensorDict) -> dict[str, float]:
         loss_dict = super().update()

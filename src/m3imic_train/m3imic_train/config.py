@@ -11,6 +11,7 @@ from pathlib import Path
 
 import yaml
 
+from m3imic_core import robot
 from m3imic_train.env_config import EnvConfig, config_from_dict
 
 NETWORK_SIZES = {
@@ -71,6 +72,37 @@ class PPOConfig:
             )
 
 
+#: joints an action prior can cover (``action_prior.joints``)
+PRIOR_JOINTS = {
+    "none": (),
+    "arms": tuple(robot.JOINT_GROUPS["arms"]),
+    "upper": (*robot.JOINT_GROUPS["waist"], *robot.JOINT_GROUPS["arms"]),
+}
+PRIOR_JOINTS["all"] = tuple(range(robot.NUM_JOINTS))
+
+
+@dataclass
+class ActionPriorConfig:
+    """The reference's joints, decoded from the latent, added to the actor's mean (an option beyond
+    the method; off by default): ``a = MLP(...) + w * (D_robot(z) - q_default) / action_scale`` on
+    ``joints``, so a zero output holds the reference's pose there and the network learns the
+    correction. ``w`` ramps from 0 to 1 over ``ramp_updates`` PPO updates, so that a warm start
+    trained without it is not thrown off at once (docs/training_log.md, `general_v19`)."""
+
+    joints: str = "none"  # none | arms | upper (waist and arms) | all
+    ramp_updates: int = 100
+
+    def __post_init__(self) -> None:
+        if self.joints not in PRIOR_JOINTS:
+            raise ValueError(
+                f"action_prior.joints: {self.joints!r} is not one of {sorted(PRIOR_JOINTS)}"
+            )
+        if not (isinstance(self.ramp_updates, int) and self.ramp_updates >= 1):
+            raise ValueError(
+                f"action_prior.ramp_updates: {self.ramp_updates!r} is not a count >= 1"
+            )
+
+
 @dataclass
 class TrainConfig:
     dataset: str = "data/m3imic_dataset"
@@ -89,6 +121,7 @@ class TrainConfig:
     device: str = "cpu"
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    action_prior: ActionPriorConfig = field(default_factory=ActionPriorConfig)
 
     def to_yaml(self, path: str | Path) -> None:
         Path(path).write_text(yaml.safe_dump(asdict(self), sort_keys=False))
@@ -98,7 +131,8 @@ class TrainConfig:
         d = dict(d)
         env = config_from_dict(d.pop("env", {}))
         ppo = PPOConfig(**d.pop("ppo", {}))
-        return cls(**d, env=env, ppo=ppo)
+        prior = ActionPriorConfig(**d.pop("action_prior", {}))
+        return cls(**d, env=env, ppo=ppo, action_prior=prior)
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> TrainConfig:
@@ -137,11 +171,13 @@ class TrainConfig:
                 "ae_mini_batches": p.ae_mini_batches,
                 "update_threads": p.update_threads,
                 "ae_mixed_precision": p.ae_mixed_precision,
+                "prior_ramp_updates": self.action_prior.ramp_updates,
             },
             "actor": {
                 "class_name": "m3imic_train.models:M3imicActor",
                 "hidden_dims": sizes["policy"],
                 "ae_hidden": sizes["encoder"],
+                "prior_joints": list(PRIOR_JOINTS[self.action_prior.joints]),
                 "activation": "elu",
                 "obs_normalization": True,
                 "distribution_cfg": dist,

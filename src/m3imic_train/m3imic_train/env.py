@@ -372,6 +372,9 @@ class M3imicEnv:
         self.last_orientation_violation = ori_err > np.deg2rad(45.0)
         self.ever_failed_orientation |= self.last_orientation_violation
         self.last_tracking_state = s  # before resets: for evaluation metrics
+        #: the global reference frame this step tracked, before resets (studies that map a failure
+        #: back to the data: bench/reference_feasibility.py)
+        self.last_frame = self.motions.frame_index(self.clip, self.t)
         self.last_failures = (
             fails  # per termination reason, before resets (m3imic-eval counts them)
         )

@@ -27,7 +27,7 @@ from tensordict import TensorDict
 
 from m3imic_core import artifact, layout
 from m3imic_train.checkpoints import latest_checkpoint, safe_torch_load
-from m3imic_train.config import NETWORK_SIZES, TrainConfig
+from m3imic_train.config import NETWORK_SIZES, PRIOR_JOINTS, TrainConfig
 from m3imic_train.models import DeployedPolicy, M3imicActor, actor_key
 
 
@@ -133,6 +133,7 @@ def actor_from_checkpoint(
         layout.FRAME_DIMS["robot"],
         hidden_dims=sizes["policy"],
         ae_hidden=sizes["encoder"],
+        prior_joints=PRIOR_JOINTS[cfg.action_prior.joints],
         activation="elu",
         obs_normalization=True,
         distribution_cfg={"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "log"},
@@ -165,7 +166,11 @@ def actor_from_checkpoint(
 def _deployed(name: str) -> bool:
     """Whether a DeployedPolicy tensor goes into the artifact (the normaliser's variance and count are
     training state)."""
-    return name.startswith(("enc_", "mlp.")) or name in ("normalizer._mean", "normalizer._std")
+    return name.startswith(("enc_", "mlp.", "prior.decoder.")) or name in (
+        "normalizer._mean",
+        "normalizer._std",
+        "prior.gain",
+    )
 
 
 def deployed_weights(module: torch.nn.Module) -> dict:

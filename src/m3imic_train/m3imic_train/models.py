@@ -28,7 +28,8 @@ from rsl_rl.models import MLPModel
 from rsl_rl.modules import EmpiricalNormalization
 from tensordict import TensorDict
 
-from m3imic_core import layout
+from m3imic_core import layout, robot
+from m3imic_core.numpy_policy import prior_frame
 
 OBS_GROUP = {"robot": "ref_robot", "human": "ref_human", "ee": "ref_ee"}
 
@@ -37,6 +38,9 @@ OBS_GROUP = {"robot": "ref_robot", "human": "ref_human", "ee": "ref_ee"}
 #: and all PPO epochs reuse it instead of re-running the encoder (it is exact:
 #: the autoencoder only changes after the PPO epochs of an update).
 LATENT_KEY = "z_robot"
+#: the same for the action prior of the robot latent (exact too: it depends on the latent and the
+#: robot decoder only)
+PRIOR_KEY = "action_prior"
 
 
 def mlp(sizes: list[int], last_activation: bool = False) -> nn.Sequential:
@@ -89,8 +93,19 @@ class _LatentInputModel(MLPModel):
                 self.obs_normalizer.update(_input(self, obs, self._z(obs)))  # type: ignore[operator]
 
 
+def decoded_next_frame(decoder: nn.Module, z: torch.Tensor) -> torch.Tensor:
+    """(B, 29) reference joints one frame ahead, from the robot decoder's window of ``z`` (the
+    frame the next step tracks: ``layout.PRIOR_FRAME_WEIGHTS`` of the window's first two)."""
+    return prior_frame(decoder(z))
+
+
 class M3imicActor(_LatentInputModel):
-    """Gaussian actor on ``[z.detach() || normalise(proprio)]``, ``z`` from the active modality's encoder."""
+    """Gaussian actor on ``[z.detach() || normalise(proprio)]``, ``z`` from the active modality's encoder.
+
+    With ``prior_joints`` (``action_prior`` in the config) its mean is the MLP's output plus
+    ``prior_weight * prior_gain * (decoded reference - default pose)``: the reference's joints as a
+    prior the network corrects, from the latent alone, so every modality gets it.
+    """
 
     def __init__(
         self,
@@ -99,17 +114,47 @@ class M3imicActor(_LatentInputModel):
         obs_set: str,
         output_dim: int,
         ae_hidden: tuple[int, ...] = (512, 256, 128),
+        prior_joints: tuple[int, ...] | list[int] = (),
         **kwargs,
     ):
         super().__init__(obs, obs_groups, obs_set, output_dim, **kwargs)
         self.autoencoder = MultiModalAutoencoder(tuple(ae_hidden))
         #: modality whose latent drives the actor (robot during training)
         self.modality = "robot"
+        self.prior_joints = tuple(prior_joints)
+        if self.prior_joints:
+            gain = torch.zeros(robot.NUM_JOINTS)
+            idx = list(self.prior_joints)
+            gain[idx] = torch.as_tensor(1.0 / robot.ACTION_SCALE[idx], dtype=torch.float32)
+            #: per joint: 1 / action_scale on the prior's joints, 0 elsewhere
+            self.register_buffer("prior_gain", gain)
+            #: the ramp from 0 to 1 (M3imicPPO steps it after each update); saved with the weights
+            self.register_buffer("prior_weight", torch.zeros(()))
+            self.register_buffer(
+                "prior_default_q", torch.as_tensor(robot.DEFAULT_JOINT_POS, dtype=torch.float32)
+            )
 
     def _z(self, obs: TensorDict) -> torch.Tensor:
         if self.modality == "robot" and LATENT_KEY in obs.keys():
             return obs[LATENT_KEY]
         return self.autoencoder.encode(self.modality, obs[OBS_GROUP[self.modality]]).detach()
+
+    def action_prior(self, z: torch.Tensor) -> torch.Tensor:
+        """(B, 29) what the prior adds to the mean for latent ``z`` (no gradient: a fixed input)."""
+        with torch.no_grad():
+            q = decoded_next_frame(self.autoencoder.decoders["robot"], z)
+            return self.prior_weight * self.prior_gain * (q - self.prior_default_q)
+
+    def forward(self, obs, masks=None, hidden_state=None, stochastic_output: bool = False):
+        if not self.prior_joints:
+            return super().forward(obs, masks, hidden_state, stochastic_output)
+        z = self._z(obs)
+        mean = self.mlp(self.obs_normalizer(_input(self, obs, z)))
+        mean = mean + (obs[PRIOR_KEY] if PRIOR_KEY in obs.keys() else self.action_prior(z))
+        if stochastic_output:
+            self.distribution.update(mean)
+            return self.distribution.sample()
+        return self.distribution.deterministic_output(mean)
 
 
 class M3imicCritic(_LatentInputModel):
@@ -141,8 +186,33 @@ def _input(model: MLPModel, obs: TensorDict, z: torch.Tensor) -> torch.Tensor:
     return torch.cat([z, *(obs[g] for g in model.obs_groups)], dim=-1)
 
 
+class DeployedPrior(nn.Module):
+    """The action prior as shipped: ``gain * (q_next - default pose)`` with the ramp's weight folded
+    into ``gain`` (artifact tensors ``prior.decoder.*`` and ``prior.gain``). ``forward`` is
+    :func:`decoded_next_frame` written out with plain attributes, which TorchScript compiles."""
+
+    def __init__(self, decoder: nn.Module, gain: torch.Tensor):
+        import copy
+
+        super().__init__()
+        self.decoder = copy.deepcopy(decoder)
+        self.register_buffer("gain", gain.detach().clone())
+        self.register_buffer(
+            "default_q", torch.as_tensor(robot.DEFAULT_JOINT_POS, dtype=torch.float32)
+        )
+        n = robot.NUM_JOINTS
+        c0, c1 = layout.PRIOR_FRAME_WEIGHTS
+        self.n, self.c0, self.c1 = n, float(c0), float(c1)
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        w = self.decoder(latent)
+        q = self.c0 * w[:, : self.n] + self.c1 * w[:, self.n : 2 * self.n]
+        return self.gain * (q - self.default_q)
+
+
 class DeployedPolicy(nn.Module):
-    """What ships: the three encoders, the proprioception normaliser and the actor mean.
+    """What ships: the three encoders, the proprioception normaliser and the actor mean (with the
+    action prior, if the actor has one: :class:`DeployedPrior`).
 
     ``forward(window, proprio, modality)`` with ``modality`` an index into
     ``layout.MODALITIES``; scripted with TorchScript by ``m3imic-export``.
@@ -162,6 +232,11 @@ class DeployedPolicy(nn.Module):
         self.enc_ee = copy.deepcopy(ae.encoders["ee"])
         self.normalizer = copy.deepcopy(actor.obs_normalizer)
         self.mlp = copy.deepcopy(actor.mlp)
+        self.prior = (
+            DeployedPrior(ae.decoders["robot"], actor.prior_weight * actor.prior_gain)
+            if actor.prior_joints
+            else None
+        )
 
     @torch.jit.export
     def encode(self, window: torch.Tensor, modality: int) -> torch.Tensor:
@@ -175,7 +250,10 @@ class DeployedPolicy(nn.Module):
 
     @torch.jit.export
     def act(self, latent: torch.Tensor, proprio: torch.Tensor) -> torch.Tensor:
-        return self.mlp(self.normalizer(torch.cat([latent, proprio], dim=-1)))
+        a = self.mlp(self.normalizer(torch.cat([latent, proprio], dim=-1)))
+        if self.prior is not None:
+            a = a + self.prior(latent)
+        return a
 
     def forward(self, window: torch.Tensor, proprio: torch.Tensor, modality: int) -> torch.Tensor:
         return self.act(self.encode(window, modality), proprio)

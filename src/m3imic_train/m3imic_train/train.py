@@ -82,6 +82,20 @@ class M3imicRunner(OnPolicyRunner):
     #: start's narrower actor gains the last of them (:mod:`.widen`)
     widen_stats: tuple[torch.Tensor, torch.Tensor] | None = None
 
+    def with_action_prior(self, loaded: dict) -> dict:
+        """``loaded`` with the action prior's buffers this run's actor has and it lacks (a run that
+        adds the prior to weights trained without it), its weight at 0, where the ramp starts."""
+        actor = getattr(self.alg, "_raw_actor", self.alg.actor)
+        missing = {
+            k: v
+            for k, v in actor.state_dict().items()
+            if k.startswith("prior_") and k not in loaded["actor_state_dict"]
+        }
+        if not missing:
+            return loaded
+        print("m3imic-train: the action prior starts at weight 0 and ramps up")
+        return {**loaded, "actor_state_dict": {**loaded["actor_state_dict"], **missing}}
+
     def widened(self, loaded: dict) -> dict:
         """``loaded`` (a checkpoint or a warm start) with its actor, and the optimizer's moments of its
         first layer if it has them, widened to this run's actor inputs (a resume or warm start of
@@ -125,7 +139,7 @@ class M3imicRunner(OnPolicyRunner):
         map_location: str | None = None,
     ):
         # read as data only (rsl-rl's own load unpickles with weights_only=False)
-        loaded = safe_torch_load(path)
+        loaded = self.with_action_prior(safe_torch_load(path))
         if self.widen_stats is not None:
             loaded = self.widened(loaded)
         if self.alg.load(loaded, load_cfg, strict):
@@ -398,6 +412,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"m3imic-train: resumed from {ckpt} at iteration {runner.current_learning_iteration}")
     elif warm is not None:
         try:
+            warm = runner.with_action_prior(warm)
             if runner.widen_stats is not None:
                 warm = runner.widened(warm)
             runner.alg.load(warm, {"actor": True, "critic": True}, strict=True)

@@ -287,6 +287,19 @@ def test_curriculum_failure_counts_against_segment(env):
     assert (env.curriculum.fail_ema > before).any()
 
 
+def test_last_frame_is_the_reference_frame_the_step_tracked_even_where_it_reset(env):
+    moved_by_reset = 0
+    for _ in range(30):
+        _, _, dones, _ = env.step(torch.full((env.num_envs, 29), 10.0))  # flailing: falls
+        s, lib = env.last_tracking_state, env.motions
+        assert torch.equal(s.ref_joint_pos, lib.joint_pos[env.last_frame])
+        # where an episode ended, the reset has moved clip and t on: last_frame still says
+        now = lib.frame_index(env.clip, env.t)
+        moved_by_reset += int((dones & (now != env.last_frame)).sum())
+        assert torch.equal(now[~dones], env.last_frame[~dones])
+    assert moved_by_reset > 0
+
+
 def test_dataset_errors(tmp_path):
     with pytest.raises(DatasetError, match="no manifest.json"):
         MotionLibrary.from_folder(tmp_path)

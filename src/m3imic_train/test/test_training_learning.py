@@ -7,7 +7,7 @@ import pytest
 import torch
 from training_fixtures import make_tiny_dataset
 
-from m3imic_core import artifact, layout
+from m3imic_core import artifact, layout, robot
 from m3imic_core.numpy_policy import NumpyPolicy
 from m3imic_train import export, train
 from m3imic_train.algorithm import AutoencoderLossWeights, autoencoder_losses
@@ -478,12 +478,20 @@ def test_autoencoder_rate_follows_ppo_or_stays_fixed(tmp_path, schedule):
     assert ae_lr == pytest.approx(ppo_lr / 2 if schedule == "follow_ppo" else 5e-4)
 
 
-def test_unknown_autoencoder_rate_schedule_is_refused(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "setting, message",
+    [
+        ("ppo.ae_lr_schedule=cosine", "ppo.ae_lr_schedule: 'cosine'"),
+        ("action_prior.joints=legs", "action_prior.joints: 'legs' is not one of"),
+        ("action_prior.ramp_updates=0", "action_prior.ramp_updates: 0 is not a count >= 1"),
+    ],
+)
+def test_unknown_settings_are_refused_by_name(tmp_path, capsys, setting, message):
     ds = make_tiny_dataset(tmp_path / "ds")
     cfg_file = tmp_path / "cfg.yaml"
     _cfg(ds, tmp_path / "run", 1).to_yaml(cfg_file)
-    assert train.main(["--config", str(cfg_file), "--set", "ppo.ae_lr_schedule=cosine"]) == 2
-    assert "ppo.ae_lr_schedule: 'cosine'" in capsys.readouterr().err
+    assert train.main(["--config", str(cfg_file), "--set", setting]) == 2
+    assert message in capsys.readouterr().err
     assert not (tmp_path / "run").exists()
 
 
@@ -680,3 +688,66 @@ def test_a_run_resumed_with_the_reference_root_motion_acts_as_before_then_learns
     export.export(train.latest_checkpoint(run), out)
     policy, meta = artifact.load_artifact(out, backend="numpy")
     assert layout.anchor_position_error_of(meta) and policy.proprio_dim == 139
+
+
+def test_the_action_prior_is_cached_exactly_ramps_in_and_ships_as_trained(tmp_path, capsys):
+    """``action_prior``: the rollout's stored prior is what the actor computes, the weight steps
+    1/ramp per update up to 1, a run that adds it to weights trained without it starts at weight
+    0 (acting as before), and the artifact acts as the training actor's mean does."""
+    import warnings
+
+    from m3imic_train.models import PRIOR_KEY, DeployedPolicy
+
+    ds = make_tiny_dataset(tmp_path / "ds")
+    cfg = _cfg(ds, tmp_path / "run", 2)
+    cfg_file = tmp_path / "plain.yaml"
+    cfg.to_yaml(cfg_file)
+    assert train.main(["--config", str(cfg_file)]) == 0
+    plain, _ = export.actor_from_checkpoint(train.latest_checkpoint(tmp_path / "run"))
+    args = ["--resume", "--run-dir", str(tmp_path / "run"), "--set", "action_prior.joints=upper"]
+    args += ["--set", "action_prior.ramp_updates=4"]
+    assert train.main([*args, "--iterations", "2"]) == 0  # loads, adds the prior, trains nothing
+    assert "action prior starts at weight 0" in capsys.readouterr().out
+    assert train.main([*args, "--iterations", "4"]) == 0  # two updates with it
+    ckpt = train.latest_checkpoint(tmp_path / "run")
+    actor, _ = export.actor_from_checkpoint(ckpt)
+    assert float(actor.prior_weight) == pytest.approx(0.5)  # 2 of 4 ramp steps
+    upper = [*robot.JOINT_GROUPS["waist"], *robot.JOINT_GROUPS["arms"]]
+    assert (actor.prior_gain[upper] > 0).all() and (
+        actor.prior_gain[robot.JOINT_GROUPS["legs"]] == 0
+    ).all()
+
+    obs = _obs_batch(ds, 32)
+    obs["proprio"] = torch.randn(
+        32, layout.PROPRIOCEPTION_DIM, generator=torch.Generator().manual_seed(2)
+    )
+    with torch.no_grad():
+        # at weight 0 the actor with the prior is the actor without it
+        actor.prior_weight.zero_()
+        plain.load_state_dict(
+            {k: v for k, v in actor.state_dict().items() if not k.startswith("prior_")}
+        )
+        torch.testing.assert_close(actor(obs), plain(obs))
+        actor.prior_weight.fill_(1.0)
+        prior = actor.action_prior(actor.autoencoder.encode("robot", obs["ref_robot"]))
+        assert prior[:, robot.JOINT_GROUPS["legs"]].abs().max() == 0 and prior.abs().max() > 0
+        torch.testing.assert_close(actor(obs), plain(obs) + prior)
+        # the cached prior (as M3imicPPO.act stores it) gives the same mean
+        cached = obs.clone()
+        cached[PRIOR_KEY] = prior
+        torch.testing.assert_close(actor(cached), actor(obs))
+        # shipped: every backend acts as the training actor's mean
+        out = tmp_path / "p.safetensors"
+        assert export.main([str(ckpt), "-o", str(out), "--onnx", str(tmp_path / "p")]) == 0
+        actor_05, _ = export.actor_from_checkpoint(ckpt)
+        expected = actor_05(obs)
+        w, p = obs["ref_robot"][:4], obs["proprio"][:4]
+        net, _ = artifact.load_artifact(out)
+        torch.testing.assert_close(net(w, p, 0), expected[:4], atol=1e-5, rtol=1e-5)
+        twin, _ = artifact.load_artifact(out, backend="numpy")
+        got = np.concatenate([twin(w[i].numpy(), p[i].numpy(), 0) for i in range(4)])
+        np.testing.assert_allclose(got, expected[:4].numpy(), atol=1e-5, rtol=1e-5)
+        with warnings.catch_warnings():  # TorchScript's deprecation notice
+            warnings.simplefilter("ignore", DeprecationWarning)
+            module = torch.jit.script(DeployedPolicy(actor_05).eval())
+        torch.testing.assert_close(module(obs["ref_robot"], obs["proprio"], 0), expected)
