@@ -2,7 +2,7 @@ dataset: data/m3imic_dataset
 split: train
 clips: []
 max_clips: 0
-run_dir: runs/general_v11
+run_dir: runs/general_v17
 iterations: 20000
 save_interval: 10
 keep_last: 10
@@ -66,6 +66,7 @@ env:
     undesired_contacts: -0.1
     anchor_position: 0.5
     end_effector_height: 3.0
+    joint_position: 1.0
   reward_sigmas:
     anchor_lin_vel: 0.5
     anchor_orientation: 0.4
@@ -75,6 +76,7 @@ env:
     body_ang_vel: 3.14
     anchor_position: 1.0
     end_effector_height: 0.1
+    joint_position: 0.5
 ppo:
   num_steps_per_env: 24
   num_learning_epochs: 5
@@ -82,7 +84,7 @@ ppo:
   clip_param: 0.2
   value_loss_coef: 1.0
   use_clipped_value_loss: true
-  entropy_coef: 0.005
+  entropy_coef: 0.0
   gamma: 0.99
   lam: 0.95
   learning_rate: 0.001
