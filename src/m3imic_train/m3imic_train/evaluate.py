@@ -117,6 +117,7 @@ class EpisodeMetrics:
     end_effector: (
         np.ndarray
     )  # (E,) index into END_EFFECTOR_FAILURES of an end_effector_height first failure, else -1
+    failure_at_s: np.ndarray  # (E,) clip time (s) of a failed episode's first failure, NaN if none
 
     def summary(self, mask: np.ndarray | None = None) -> dict[str, float]:
         """Means over the episodes (those where ``mask`` is true, if given)."""
@@ -153,6 +154,78 @@ class EpisodeMetrics:
             for c, name in enumerate(clip_names)
             if (self.clip == c).any()
         }
+
+
+#: a hot spot: HOT_SPOT_EPISODES or more failures of one clip, each within HOT_SPOT_GAP_S of the
+#: clip time of the one before
+HOT_SPOT_GAP_S = 0.1
+HOT_SPOT_EPISODES = 3
+
+
+def first_reason_labels(m: EpisodeMetrics) -> list[str]:
+    """Each episode's first failure reason, the end effector and side for an end-effector one
+    ("left_wrist low"); "" for a success."""
+    return [
+        END_EFFECTOR_FAILURES[e] if e >= 0 else (FAILURE_REASONS[f] if f >= 0 else "")
+        for f, e in zip(m.failure.tolist(), m.end_effector.tolist())
+    ]
+
+
+def hot_spots(
+    m: EpisodeMetrics,
+    clip_names: list[str],
+    gap_s: float = HOT_SPOT_GAP_S,
+    min_episodes: int = HOT_SPOT_EPISODES,
+) -> list[dict]:
+    """The moments of a clip where several episodes fail, most failures first: ``{"clip", "at_s"
+    (median failure time), "from_s", "to_s", "episodes", "reasons": {label: count}}``.
+
+    With starts spread over a clip, every episode that starts before a moment the policy cannot
+    follow ends there, so a handful of such moments (a foot lifted fast, an arm thrown up) can
+    hold most of a category's failures: these are what to look at, or to train on, first.
+    """
+    labels = first_reason_labels(m)
+    spots = []
+    for c in np.unique(m.clip[np.isfinite(m.failure_at_s)]):
+        eps = np.flatnonzero((m.clip == c) & np.isfinite(m.failure_at_s))
+        eps = eps[np.argsort(m.failure_at_s[eps], kind="stable")]
+        t = m.failure_at_s[eps]
+        for group in np.split(eps, np.flatnonzero(np.diff(t) > gap_s) + 1):
+            if group.size < min_episodes:
+                continue
+            reasons: dict[str, int] = {}
+            for e in group:
+                reasons[labels[e]] = reasons.get(labels[e], 0) + 1
+            times = m.failure_at_s[group]
+            spots.append(
+                {
+                    "clip": clip_names[int(c)],
+                    "at_s": round(float(np.median(times)), 2),
+                    "from_s": round(float(times.min()), 2),
+                    "to_s": round(float(times.max()), 2),
+                    "episodes": int(group.size),
+                    "reasons": dict(sorted(reasons.items(), key=lambda kv: -kv[1])),
+                }
+            )
+    return sorted(spots, key=lambda h: (-h["episodes"], h["clip"], h["at_s"]))
+
+
+def with_reference_speed(
+    spots: list[dict], lib: MotionLibrary, before_s: float = 0.3
+) -> list[dict]:
+    """Each hot spot with ``ref_ee_vz_mps``: the fastest vertical speed of a foot or wrist of the
+    reference over the ``before_s`` seconds up to it (the end effectors of the termination)."""
+    idx = [robot.TRACKED_BODIES.index(b) for b in robot.TERMINATION_BODIES]
+    z = lib.body_pos_w[:, idx, 2].cpu().numpy()
+    names = list(lib.clip_names)
+    for h in spots:
+        c = names.index(h["clip"])
+        start, n = int(lib.clip_start[c]), int(lib.clip_len[c])
+        vz = np.abs(np.gradient(z[start : start + n], axis=0)) * robot.MOTION_FPS
+        hi = min(n, int(round(h["at_s"] * robot.MOTION_FPS)) + 1)
+        lo = max(0, hi - 1 - int(round(before_s * robot.MOTION_FPS)))
+        h["ref_ee_vz_mps"] = round(float(vz[lo:hi].max()), 2) if hi > lo else float("nan")
+    return spots
 
 
 def episode_steps(
@@ -200,6 +273,7 @@ def run_episodes(
     failed = torch.zeros(N, dtype=torch.bool)
     reason = torch.full((N,), -1, dtype=torch.long)
     end_effector = torch.full((N,), -1, dtype=torch.long)
+    failure_frame = torch.full((N,), -1, dtype=torch.long)  # local clip frame of the first failure
     ee_reason = FAILURE_REASONS.index("end_effector_height")
     sums = {k: torch.zeros(N) for k in ("mpkpe", "mpjae", "vel", "speed", "ref_speed")}
     steps = torch.zeros(N)
@@ -252,6 +326,10 @@ def run_episodes(
                 )
                 if hit is not None:
                     reason = torch.where(first & hit, i, reason)
+            newly = first & (reason >= 0) & (failure_frame < 0)
+            if newly.any():
+                local = env.last_frame - env.motions.clip_start[clip]
+                failure_frame = torch.where(newly, local, failure_frame)
             ee_first = first & (reason == ee_reason)
             if ee_first.any():  # the end effector furthest off, and whether it was below or above
                 body, high = worst_end_effector(terms.end_effector_height_error(s))
@@ -283,6 +361,9 @@ def run_episodes(
         clip=clip.numpy(),
         failure=reason.numpy(),
         end_effector=end_effector.numpy(),
+        failure_at_s=np.where(
+            failure_frame.numpy() >= 0, failure_frame.numpy() / robot.MOTION_FPS, np.nan
+        ),
         drift_m=torch.linalg.norm(last[0] - last[1], dim=-1).numpy(),
         travel=travel.numpy(),
     )
@@ -395,6 +476,9 @@ def evaluate(
                 "error_curve_mm": m.error_curve_mm.tolist(),
             }
             results["splits"][split]["per_clip"][modality] = m.per_clip(list(lib.clip_names))
+            results["splits"][split].setdefault("hot_spots", {})[modality] = with_reference_speed(
+                hot_spots(m, list(lib.clip_names)), lib
+            )
             cats = np.array([category_of(n) for n in lib.clip_names])[m.clip]
             results["splits"][split].setdefault("per_category", {})[modality] = {
                 c: m.summary(cats == c) for c in dict.fromkeys(cats.tolist())
@@ -488,6 +572,42 @@ def per_clip_table(results: dict) -> str:
             sp = f"{clips[name]['speed_mps']:.2f} / {clips[name]['ref_speed_mps']:.2f}"
             why = _failures(clips[name])
             lines.append(f"| {name} | {clips[name]['episodes']} | {succ} | {vel} | {sp} | {why} |")
+    return "\n".join(lines) + "\n"
+
+
+def hot_spot_table(results: dict, top: int = 10) -> str:
+    """The clip moments where most episodes fail (:func:`hot_spots`), per split and modality, with
+    the share of all the row's failures they hold."""
+    lines = []
+    for split, per in results["splits"].items():
+        for mod in layout.MODALITIES:
+            spots = per.get("hot_spots", {}).get(mod)
+            if mod not in per or spots is None:
+                continue
+            failed = round(per[mod]["episodes"] * (1 - per[mod]["success_pct"] / 100))
+            held = sum(h["episodes"] for h in spots)
+            share = f"{100 * held / failed:.0f} %" if failed else "–"
+            lines += [
+                f"\n### {split}, {MODALITY_NAMES[mod]}: where episodes fail\n",
+                f"{held} of {failed} failed episodes ({share}) end at {len(spots)} moments where "
+                f"{HOT_SPOT_EPISODES} or more fail, each within {HOT_SPOT_GAP_S} s of the last"
+                + (f"; the {top} with most:" if len(spots) > top else ":"),
+            ]
+            if spots:
+                lines += [
+                    "",
+                    "| clip | at (s) | from – to (s) | episodes failing there | first reason "
+                    "| reference's fastest foot or wrist, 0.3 s before (vertical, m/s) |",
+                    "|---|---|---|---|---|---|",
+                ]
+                for h in spots[:top]:
+                    why = ", ".join(f"{r} {n}" for r, n in h["reasons"].items())
+                    span = f"{h['from_s']:.2f} – {h['to_s']:.2f}"
+                    vz = h.get("ref_ee_vz_mps", float("nan"))
+                    lines.append(
+                        f"| {h['clip']} | {h['at_s']:.2f} | {span} | {h['episodes']} | {why} "
+                        f"| {vz:.2f} |"
+                    )
     return "\n".join(lines) + "\n"
 
 
@@ -594,12 +714,14 @@ def main(argv: list[str] | None = None) -> int:
     starts = f"{a.num_envs} starts per row, {a.starts} (seed {a.seed}){start}, success: {a.success}"
     cats = category_table(res)
     (out / "eval.md").write_text(
-        f"# m3imic-eval of {a.policy}\n\n{starts}\n\n{table}{cats}{per_clip_table(res)}"
+        f"# m3imic-eval of {a.policy}\n\n{starts}\n\n{table}{cats}{hot_spot_table(res)}"
+        f"{per_clip_table(res)}"
     )
     (out / "eval.json").write_text(json.dumps(res, indent=1))
     plot(res, out / "error.png")
     print(table)
     print(cats)
+    print(hot_spot_table(res))
     print(per_clip_table(res))
     print(f"m3imic-eval: wrote {out}/eval.md, eval.json, error.png")
     return 0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -84,6 +85,7 @@ def test_per_clip_splits_episodes_by_their_clip():
         drift_m=np.array([0.1, 0.3, 0.0, 2.0]),
         travel=np.array([1.0, 0.5, np.nan, np.nan]),
         end_effector=np.full(4, -1),
+        failure_at_s=np.array([np.nan, 1.5, np.nan, np.nan]),
     )
     per = m.per_clip(["a", "b", "c", "never_started"])
     assert list(per) == ["a", "b", "c"]
@@ -109,6 +111,79 @@ def test_per_clip_splits_episodes_by_their_clip():
     assert per["a"]["failures"] == {} and m.summary()["failures"] == {"orientation_45": 1}
 
 
+def test_hot_spots_are_clip_moments_where_several_episodes_fail():
+    """Three or more failures of one clip, each within 0.1 s of the one before, make a hot spot; a
+    clip's scattered failures and another clip's pair do not; reasons count the end effector."""
+    ee = evaluate.END_EFFECTOR_FAILURES.index("left_ankle low")
+    fails = evaluate.FAILURE_REASONS.index("end_effector_height")
+    orient = evaluate.FAILURE_REASONS.index("orientation_45")
+    at = np.array([9.70, 9.72, 9.80, 9.95, 3.0, 9.72, 9.72, np.nan, np.nan])
+    m = evaluate.EpisodeMetrics(
+        success=np.isnan(at),
+        mpkpe_mm=np.zeros(9),
+        mpjae_rad=np.zeros(9),
+        vel_mps=np.zeros(9),
+        speed_mps=np.zeros(9),
+        ref_speed_mps=np.zeros(9),
+        length_s=np.ones(9),
+        error_curve_mm=np.zeros(1),
+        clip=np.array([0, 0, 0, 0, 0, 1, 1, 0, 1]),
+        failure=np.array([fails, fails, orient, fails, fails, fails, fails, -1, -1]),
+        drift_m=np.zeros(9),
+        travel=np.full(9, np.nan),
+        end_effector=np.array([ee, ee, -1, ee, ee, ee, ee, -1, -1]),
+        failure_at_s=at,
+    )
+    spots = evaluate.hot_spots(m, ["woah", "modern"])
+    assert spots == [
+        {
+            "clip": "woah",
+            "at_s": 9.72,
+            "from_s": 9.7,
+            "to_s": 9.8,
+            "episodes": 3,
+            "reasons": {"left_ankle low": 2, "orientation_45": 1},
+        }
+    ]
+    assert evaluate.hot_spots(m, ["woah", "modern"], min_episodes=2)[1]["clip"] == "modern"
+    table = evaluate.hot_spot_table(
+        {
+            "splits": {
+                "train": {
+                    "robot": {"episodes": 9, "success_pct": 100 * 2 / 9},
+                    "hot_spots": {"robot": spots},
+                }
+            }
+        }
+    )
+    assert "3 of 7 failed episodes (43 %) end at 1 moments" in table
+    assert "| woah | 9.72 | 9.70 – 9.80 | 3 | left_ankle low 2, orientation_45 1 | nan |" in table
+
+
+def test_hot_spots_carry_the_reference_speed_just_before_them():
+    """The reference's fastest foot or wrist over the 0.3 s up to a spot: a left foot lifted at
+    1 m/s from 0.8 to 1.2 s of the second clip, nothing moving elsewhere."""
+    from m3imic_core import robot
+
+    body_pos = torch.zeros(200, len(robot.TRACKED_BODIES), 3)
+    foot = robot.TRACKED_BODIES.index("left_ankle_roll_link")
+    body_pos[140:161, foot, 2] = torch.arange(21) / robot.MOTION_FPS  # frames 40-60 of clip 1
+    body_pos[161:200, foot, 2] = 20 / robot.MOTION_FPS
+    lib = SimpleNamespace(
+        body_pos_w=body_pos,
+        clip_names=["still", "lift"],
+        clip_start=torch.tensor([0, 100]),
+        clip_len=torch.tensor([100, 100]),
+    )
+    spots = [
+        {"clip": "lift", "at_s": 1.2},
+        {"clip": "lift", "at_s": 0.5},
+        {"clip": "still", "at_s": 1.2},
+    ]
+    speeds = [h["ref_ee_vz_mps"] for h in evaluate.with_reference_speed(spots, lib)]
+    assert speeds == pytest.approx([1.0, 0.0, 0.0])
+
+
 def _episodes_at_the_action_limit(lib, cfg, end_at_violation=False):
     """Six episodes of a policy that throws every joint to its action limit, and each one's steps to
     its clip's end."""
@@ -132,6 +207,7 @@ def test_failed_episodes_say_why(tiny):
     """A policy that throws every joint to its action limit falls: each failed episode names its first
     reason, each successful one none, and the counts add up to the failures."""
 
+    from m3imic_core import robot
     from m3imic_train import terms
     from m3imic_train.env_config import EnvConfig
     from m3imic_train.motion_library import MotionLibrary
@@ -142,6 +218,7 @@ def test_failed_episodes_say_why(tiny):
     m, _, _ = _episodes_at_the_action_limit(lib, cfg)
     assert not m.success.any()
     assert ((m.failure >= 0) == ~m.success).all()
+    assert np.isfinite(m.failure_at_s).all()  # each failure has its clip time
     counts = m.summary()["failures"]
     assert sum(counts.values()) == 6 and set(counts) <= set(evaluate.FAILURE_REASONS)
     assert set(counts) & {
@@ -163,6 +240,10 @@ def test_failed_episodes_say_why(tiny):
     assert (
         p.length_s / dt < steps_to_clip_end
     ).all()  # ended at the violation, not at the clip's end
+    # the failure's clip time is the start's plus the episode's steps (the first failure ends it)
+    start_frames = lib.clip_len.numpy()[p.clip] - 1 - steps_to_clip_end
+    frames = np.rint(p.failure_at_s * robot.MOTION_FPS)
+    assert np.abs(frames - (start_frames + p.length_s / dt)).max() <= 1
 
 
 def test_paper_success_option_is_recorded_and_checked(tiny, tmp_path):
@@ -255,12 +336,15 @@ class _StandStillEnv:
 
         self.clip, self.k, self._terms = torch.zeros(2, dtype=torch.long), 0, terms
         self.last_failures, self.last_orientation_violation = {}, torch.zeros(2, dtype=torch.bool)
+        # one clip whose frame k each step tracks
+        self.motions = SimpleNamespace(clip_start=torch.zeros(1, dtype=torch.long))
 
     def get_observations(self):
         return {"ref_robot": torch.zeros(2, 290), "proprio": torch.zeros(2, 96)}
 
     def step(self, action):
         self.k += 1
+        self.last_frame = torch.full((2,), self.k)
         pos = torch.zeros(2, 14, 3)
         ref = pos.clone()
         ref[0, :, 0] = self.k * self.dt  # 1 m/s
@@ -318,6 +402,7 @@ def test_end_effector_failures_name_the_body_and_side():
     assert not m.success.any()
     names = [evaluate.END_EFFECTOR_FAILURES[i] for i in m.end_effector]
     assert names == ["left_wrist low", "right_ankle high"]
+    assert m.failure_at_s.tolist() == [3 / 50, 3 / 50]  # the frame of step 3
     summary = m.summary()
     assert summary["failures"] == {"end_effector_height": 2}
     assert summary["end_effector_failures"] == {"right_ankle high": 1, "left_wrist low": 1}
