@@ -587,10 +587,18 @@ def hot_spot_table(results: dict, top: int = 10) -> str:
             failed = round(per[mod]["episodes"] * (1 - per[mod]["success_pct"] / 100))
             held = sum(h["episodes"] for h in spots)
             share = f"{100 * held / failed:.0f} %" if failed else "–"
+            per_clip = per[mod]["episodes"] / max(1, per["clips"])
+            sparse = (
+                f" ({per_clip:.1f} episodes per clip: too few for such moments to show; raise "
+                "--num-envs or narrow --clips)"
+                if per_clip < 2 * HOT_SPOT_EPISODES
+                else ""
+            )
             lines += [
                 f"\n### {split}, {MODALITY_NAMES[mod]}: where episodes fail\n",
                 f"{held} of {failed} failed episodes ({share}) end at {len(spots)} moments where "
                 f"{HOT_SPOT_EPISODES} or more fail, each within {HOT_SPOT_GAP_S} s of the last"
+                + sparse
                 + (f"; the {top} with most:" if len(spots) > top else ":"),
             ]
             if spots:

@@ -150,6 +150,7 @@ def test_hot_spots_are_clip_moments_where_several_episodes_fail():
         {
             "splits": {
                 "train": {
+                    "clips": 2,
                     "robot": {"episodes": 9, "success_pct": 100 * 2 / 9},
                     "hot_spots": {"robot": spots},
                 }
@@ -157,6 +158,7 @@ def test_hot_spots_are_clip_moments_where_several_episodes_fail():
         }
     )
     assert "3 of 7 failed episodes (43 %) end at 1 moments" in table
+    assert "4.5 episodes per clip: too few" in table  # 9 episodes over 2 clips
     assert "| woah | 9.72 | 9.70 – 9.80 | 3 | left_ankle low 2, orientation_45 1 | nan |" in table
 
 
