@@ -58,6 +58,7 @@ def held_pelvis_errors(
             data.qpos[3:7] = clip["root_quat"][f + 1]
             data.qvel[:3], data.qvel[3:6] = lin, ang
             mujoco.mj_step(model, data)
+        data.qpos[:3], data.qpos[3:7] = clip["root_pos"][f + 1], clip["root_quat"][f + 1]
         mujoco.mj_kinematics(model, data)
         errors.append(clip["body_pos_w"][f + 1, tracked, 2] - data.xpos[bodies, 2])
     return np.array(errors)

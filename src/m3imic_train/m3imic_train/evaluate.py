@@ -24,7 +24,9 @@ starts, two seeds of one policy were 5 points apart). Per episode:
 * failure reason — the first thing that went wrong in a failed episode: a
   training termination (``anchor_height``, ``orientation`` (projected
   gravity), ``end_effector_height``, ``anchor_drift`` where configured) or
-  ``orientation_45`` (the success criterion alone).
+  ``orientation_45`` (the success criterion alone), and the clip time it
+  happened at: moments where several episodes fail are listed as hot spots
+  (:func:`hot_spots`).
 
 * drift — the world-frame horizontal distance between the robot's pelvis and
   the reference's at the episode's end, and the travel ratio: the robot's
@@ -36,8 +38,9 @@ The policy is the exported artifact, the network the policy node runs; the
 observations are built by the training environment. ``--dataset`` is any
 folder built by ``m3imic-data`` (a user's own motion too). Writes markdown
 tables (overall, per motion category — registry locomotion, G1-moves dance
-and karate, Bandai human capture — and per clip: an overall success figure
-hides which motions fail), a JSON file and a plot to ``--out``.
+and karate, Bandai human capture —, the moments where episodes fail, and per
+clip: an overall success figure hides which motions fail), a JSON file and a
+plot to ``--out``.
 """
 
 from __future__ import annotations
