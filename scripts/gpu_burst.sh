@@ -104,26 +104,31 @@ if [[ $rc -ne 0 && $rc -ne 130 ]]; then log "m3imic-train failed (exit $rc)"; ex
 "$PY" -m m3imic_train.export "$RUN" -o "$OUTDIR/policy.safetensors" --warm-start "$OUTDIR/warm.pt" \
   2>&1 | tee -a "$OUTDIR/setup.log"
 cp "$RUN/config.yaml" "$OUTDIR/config.yaml"
-"$PY" - "$RUN" "$OUTDIR/throughput.json" "$NUM_ENVS" "$DRY" <<'EOF'
+"$PY" - "$RUN" "$OUTDIR/throughput.json" <<'EOF'
 import json, sys
 from pathlib import Path
+import yaml
 from m3imic_train.curves import read_scalars
-run, out, n, dry = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3]), sys.argv[4] == "1"
+run, out = Path(sys.argv[1]), Path(sys.argv[2])
 s = read_scalars(run)
+cfg = yaml.safe_load((run / "config.yaml").read_text())
 
 
 def values(tag):  # read_scalars gives (iterations, values) arrays
     return [float(v) for v in s.get(tag, ([], []))[1]]
 
 
-fps = values("Perf/total_fps")
+collection, learning = values("Perf/collection_time"), values("Perf/learning_time")
+# from the times, not rsl-rl's Perf/total_fps, which is rounded down to a whole env-step per second
+steps = cfg["env"]["num_envs"] * cfg["ppo"]["num_steps_per_env"]
+fps = [steps / (c + l) for c, l in zip(collection, learning)]
 steady = fps[1:] or fps  # the first iteration compiles warp's kernels
 rec = {
-    "num_envs": 4 if dry else n,
+    "num_envs": cfg["env"]["num_envs"],
     "iterations": len(fps),
     "env_steps_per_s": fps,
-    "collection_s": values("Perf/collection_time"),
-    "learning_s": values("Perf/learning_time"),
+    "collection_s": collection,
+    "learning_s": learning,
     "mean_env_steps_per_s_after_first": sum(steady) / len(steady) if steady else None,
 }
 out.write_text(json.dumps(rec, indent=1))
