@@ -22,6 +22,7 @@ running normaliser makes the latent's scale irrelevant to the actor.
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import torch.nn as nn
 from rsl_rl.models import MLPModel
@@ -188,8 +189,9 @@ def _input(model: MLPModel, obs: TensorDict, z: torch.Tensor) -> torch.Tensor:
 
 class DeployedPrior(nn.Module):
     """The action prior as shipped: ``gain * (q_next - default pose)`` with the ramp's weight folded
-    into ``gain`` (artifact tensors ``prior.decoder.*`` and ``prior.gain``). ``forward`` is
-    :func:`decoded_next_frame` written out with plain attributes, which TorchScript compiles."""
+    into ``gain`` (artifact tensors ``prior.decoder.*`` and ``prior.gain``). ``q_next`` is
+    :func:`prior_frame` as one constant matrix on the decoded window (as in the ONNX graph), which
+    TorchScript compiles where the NumPy-typed function is not."""
 
     def __init__(self, decoder: nn.Module, gain: torch.Tensor):
         import copy
@@ -200,14 +202,11 @@ class DeployedPrior(nn.Module):
         self.register_buffer(
             "default_q", torch.as_tensor(robot.DEFAULT_JOINT_POS, dtype=torch.float32)
         )
-        n = robot.NUM_JOINTS
-        c0, c1 = layout.PRIOR_FRAME_WEIGHTS
-        self.n, self.c0, self.c1 = n, float(c0), float(c1)
+        pick = prior_frame(np.eye(layout.WINDOW_DIMS["robot"], dtype=np.float32))
+        self.register_buffer("pick", torch.as_tensor(pick, dtype=torch.float32))
 
     def forward(self, latent: torch.Tensor) -> torch.Tensor:
-        w = self.decoder(latent)
-        q = self.c0 * w[:, : self.n] + self.c1 * w[:, self.n : 2 * self.n]
-        return self.gain * (q - self.default_q)
+        return self.gain * (self.decoder(latent) @ self.pick - self.default_q)
 
 
 class DeployedPolicy(nn.Module):
