@@ -221,10 +221,13 @@ def with_reference_speed(
     idx = [robot.TRACKED_BODIES.index(b) for b in robot.TERMINATION_BODIES]
     z = lib.body_pos_w[:, idx, 2].cpu().numpy()
     names = list(lib.clip_names)
+    speeds: dict[int, np.ndarray] = {}  # per clip with a spot, (frames, 4) vertical speeds
     for h in spots:
         c = names.index(h["clip"])
         start, n = int(lib.clip_start[c]), int(lib.clip_len[c])
-        vz = np.abs(np.gradient(z[start : start + n], axis=0)) * robot.MOTION_FPS
+        if c not in speeds:
+            speeds[c] = np.abs(np.gradient(z[start : start + n], axis=0)) * robot.MOTION_FPS
+        vz = speeds[c]
         hi = min(n, int(round(h["at_s"] * robot.MOTION_FPS)) + 1)
         lo = max(0, hi - 1 - int(round(before_s * robot.MOTION_FPS)))
         h["ref_ee_vz_mps"] = round(float(vz[lo:hi].max()), 2) if hi > lo else float("nan")
